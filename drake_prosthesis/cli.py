@@ -1,0 +1,107 @@
+"""The ``drake-prosthesis`` command line.
+
+    drake-prosthesis simulate [--scenario passive] [--summary F.json] [--log F.npz] [--html F.html]
+    drake-prosthesis models [--params FILE] [--out DIR]
+    drake-prosthesis diagram [--scenario NAME] [--out DIR]
+
+User errors (unknown scenario or controller, bad config or parameter file)
+print one line and exit with code 2; a run whose walker fell exits with 1
+when the scenario counts a fall as a failure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from drake_prosthesis.errors import UserError
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="drake-prosthesis", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("simulate", help="run a scenario and write its summary, log and replay")
+    s.add_argument("--scenario", default="passive")
+    s.add_argument("--controller", default=None)
+    s.add_argument("--steps", type=int, default=None)
+    s.add_argument("--config", type=Path, default=None, help="YAML overriding scenario fields")
+    s.add_argument("--summary", type=Path, default=None, help="summary JSON to write")
+    s.add_argument("--log", type=Path, default=None, help="log .npz to write")
+    s.add_argument("--html", type=Path, default=None, help="standalone Meshcat replay to write")
+    s.add_argument("--no-progress", action="store_true")
+
+    m = sub.add_parser("models", help="regenerate the URDF models from a parameter file")
+    m.add_argument("--params", type=Path, default=None,
+                   help="parameter YAML (default: models/params/default.yaml)")
+    m.add_argument("--out", type=Path, default=REPO / "models")
+
+    d = sub.add_parser("diagram", help="write the scenario's block diagram (DOT, SVG)")
+    d.add_argument("--scenario", default="passive")
+    d.add_argument("--out", type=Path, default=REPO / "diagrams")
+    return p
+
+
+def _simulate(args) -> int:
+    from drake_prosthesis.outputs import write_json, write_npz, write_text
+    from drake_prosthesis.report import format_summary
+    from drake_prosthesis.scenarios import load_scenario
+    from drake_prosthesis.simulation import simulate
+
+    config = load_scenario(args.scenario, args.config, args.controller, args.steps)
+    result = simulate(config, html=args.html is not None, progress=not args.no_progress)
+    if args.summary:
+        write_json(args.summary, result.summary)
+    if args.log:
+        write_npz(args.log, result.logs)
+    if args.html and result.html:
+        write_text(args.html, result.html)
+    print(format_summary(result.summary))
+    if result.summary["interrupted"]:
+        print("interrupted: the outputs hold the run up to the interruption", file=sys.stderr)
+        return 130
+    if result.fell:
+        print(result.summary["fall_message"], file=sys.stderr)
+        return 1 if config.fall_is_failure else 0
+    return 0
+
+
+def _models(args) -> int:
+    from drake_prosthesis.model_generation import write_models
+    from drake_prosthesis.params import load_model_params
+
+    params = load_model_params(args.params)
+    for path in write_models(params, args.out):
+        print(path)
+    return 0
+
+
+def _diagram(args) -> int:
+    from drake_prosthesis.diagram import build_diagram
+    from drake_prosthesis.scenarios import load_scenario
+    from drake_prosthesis.viz.block_diagram import write_block_diagram
+
+    config = load_scenario(args.scenario)
+    built = build_diagram(config)
+    for path in write_block_diagram(built.diagram, args.out, config.name):
+        print(path)
+    return 0
+
+
+COMMANDS = {"simulate": _simulate, "models": _models, "diagram": _diagram}
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except UserError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,145 @@
+"""A planar (x-z, pitch about y) model loaded into a continuous MultibodyPlant.
+
+The plant is the model the dynamics are read from; it is never stepped.
+``PlanarModel`` keeps one plant context, created once and set to each
+query's state, and looks coordinates, actuators and points up by name.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import JacobianWrtVariable
+
+#: Rows of a 3-D translational vector kept in the sagittal plane.
+XZ = [0, 2]
+#: Row of a 3-D angular vector for pitch.
+PITCH = 1
+
+_AXIS_ROW = {"x": 0, "z": 2}
+
+
+class PlanarModel:
+    """A MultibodyPlant of one of the generated URDFs, with name lookups."""
+
+    def __init__(self, urdf: Path | str):
+        self.urdf = Path(urdf)
+        self.plant = MultibodyPlant(0.0)
+        Parser(self.plant).AddModels(str(self.urdf))
+        self.plant.Finalize()
+        self.context = self.plant.CreateDefaultContext()
+        self.nq = self.plant.num_positions()
+        self.nv = self.plant.num_velocities()
+        self.B = self.plant.MakeActuationMatrix()
+        self.world = self.plant.world_frame()
+        self._q = np.full(self.nq, np.nan)
+        self._v = np.full(self.nv, np.nan)
+
+    # --- names -------------------------------------------------------------
+    def has_joint(self, name: str) -> bool:
+        """True when ``name`` is a joint with a coordinate (not a fixed joint)."""
+        return (self.plant.HasJointNamed(name)
+                and self.plant.GetJointByName(name).num_positions() == 1)
+
+    def q_index(self, joint: str) -> int:
+        return self.plant.GetJointByName(joint).position_start()
+
+    def v_index(self, joint: str) -> int:
+        return self.plant.GetJointByName(joint).velocity_start()
+
+    def joint_names(self) -> list[str]:
+        """Names of the joints with a coordinate, in coordinate order."""
+        joints = [self.plant.get_joint(j) for j in self.plant.GetJointIndices()]
+        joints = [j for j in joints if j.num_positions() == 1]
+        return [j.name() for j in sorted(joints, key=lambda j: j.position_start())]
+
+    def actuator_names(self) -> list[str]:
+        """Actuator names in the order of the columns of B."""
+        acts = [self.plant.get_joint_actuator(a) for a in self.plant.GetJointActuatorIndices()]
+        return [a.name() for a in sorted(acts, key=lambda a: a.input_start())]
+
+    def frame(self, name: str):
+        return self.plant.GetFrameByName(name)
+
+    # --- state -------------------------------------------------------------
+    def set_state(self, q: np.ndarray, v: np.ndarray) -> None:
+        """Sets the shared plant context; a no-op when the state is unchanged."""
+        if not (np.array_equal(q, self._q) and np.array_equal(v, self._v)):
+            self._q = np.array(q, dtype=float)
+            self._v = np.array(v, dtype=float)
+            self.plant.SetPositions(self.context, self._q)
+            self.plant.SetVelocities(self.context, self._v)
+
+    # --- dynamics terms (paper eq. 1) ----------------------------------------
+    def mass_matrix(self) -> np.ndarray:
+        """D(q)."""
+        return self.plant.CalcMassMatrix(self.context)
+
+    def bias(self) -> np.ndarray:
+        """H(q, q̇): Coriolis, centrifugal and gravity terms, D q̈ + H = B u + ..."""
+        return (self.plant.CalcBiasTerm(self.context)
+                - self.plant.CalcGravityGeneralizedForces(self.context))
+
+    def energy(self) -> float:
+        return (self.plant.CalcKineticEnergy(self.context)
+                + self.plant.CalcPotentialEnergy(self.context))
+
+    def kinetic_energy(self) -> float:
+        return self.plant.CalcKineticEnergy(self.context)
+
+    # --- points ------------------------------------------------------------
+    def point_position(self, frame: str, offset=(0.0, 0.0, 0.0)) -> np.ndarray:
+        """(x, z) of a point fixed in ``frame``, in the world."""
+        p = self.plant.CalcPointsPositions(self.context, self.frame(frame),
+                                           np.asarray(offset, float), self.world)
+        return p[XZ, 0]
+
+    def point_jacobian(self, frame: str, axes: str = "xz") -> np.ndarray:
+        """Rows of ∂p/∂q̇ for the frame origin along world ``axes``."""
+        J = self.plant.CalcJacobianTranslationalVelocity(
+            self.context, JacobianWrtVariable.kV, self.frame(frame), np.zeros(3), self.world,
+            self.world)
+        return J[[_AXIS_ROW[a] for a in axes]]
+
+    def point_bias_acceleration(self, frame: str, axes: str = "xz") -> np.ndarray:
+        """J̇ q̇ for the frame origin along world ``axes``."""
+        a = self.plant.CalcBiasTranslationalAcceleration(
+            self.context, JacobianWrtVariable.kV, self.frame(frame), np.zeros(3), self.world,
+            self.world)
+        return a[[_AXIS_ROW[ax] for ax in axes], 0]
+
+    def point_velocity(self, frame: str, axes: str = "xz") -> np.ndarray:
+        return self.point_jacobian(frame, axes) @ self._v
+
+    def frame_pitch(self, frame: str) -> float:
+        """Pitch of ``frame`` about world +y (the base-pitch convention)."""
+        R = self.plant.CalcRelativeRotationMatrix(self.context, self.world, self.frame(frame))
+        m = R.matrix()
+        return float(np.arctan2(m[0, 2], m[0, 0]))
+
+    def frame_twist_jacobian(self, frame: str, expressed_in: str | None = None) -> np.ndarray:
+        """Rows (v_x, v_z, ω_y) of the frame's spatial velocity Jacobian.
+
+        Expressed in the world, or in ``expressed_in`` (for wrenches given in
+        a body frame, such as F_f in the socket frame).
+        """
+        E = self.world if expressed_in is None else self.frame(expressed_in)
+        J = self.plant.CalcJacobianSpatialVelocity(
+            self.context, JacobianWrtVariable.kV, self.frame(frame), np.zeros(3), self.world, E)
+        return J[[3, 5, PITCH]]
+
+    def frame_bias_acceleration(self, frame: str) -> np.ndarray:
+        """(a_x, a_z, α_y) of the frame origin at zero v̇, in the world."""
+        A = self.plant.CalcBiasSpatialAcceleration(
+            self.context, JacobianWrtVariable.kV, self.frame(frame), np.zeros(3), self.world,
+            self.world)
+        return np.array([A.translational()[0], A.translational()[2], A.rotational()[PITCH]])
+
+    def spatial_momentum_about(self, point_xz: np.ndarray) -> np.ndarray:
+        """(L_y, p_x, p_z): angular momentum about a world point and linear momentum."""
+        p = np.array([point_xz[0], 0.0, point_xz[1]])
+        h = self.plant.CalcSpatialMomentumInWorldAboutPoint(self.context, p)
+        return np.array([h.rotational()[PITCH], h.translational()[0], h.translational()[2]])

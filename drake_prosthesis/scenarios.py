@@ -1,0 +1,107 @@
+"""Scenarios: a scenario is a typed config; the named ones are listed here.
+
+A YAML file (``--config FILE``) overrides any field of the named scenario
+it starts from; an unknown key or a bad value is a one-line UserError.
+"""
+
+
+import dataclasses as dc
+from pathlib import Path
+
+from drake_prosthesis.config_io import load_typed, require_positive
+from drake_prosthesis.errors import UserError
+from drake_prosthesis.hybrid_plant import PlantConfig
+
+
+@dc.dataclass
+class InitialPose:
+    """The starting pose, in degrees (flexion positive), stance foot at the origin."""
+
+    domain: str = "ps"
+    torso_pitch_deg: float = 0.0
+    left_hip_deg: float = 0.0
+    left_knee_deg: float = 0.0
+    right_hip_deg: float = 0.0
+    prosthesis_knee_deg: float = 0.0
+
+    def validate(self, path: str) -> None:
+        if self.domain not in ("ps", "pns"):
+            raise UserError(f"{path}domain must be 'ps' or 'pns', got '{self.domain}'")
+
+
+@dc.dataclass
+class IntegratorConfig:
+    """Error-controlled Runge-Kutta 3 with a cap on the step."""
+
+    accuracy: float = 1e-6
+    max_step_s: float = 2e-3
+
+    def validate(self, path: str) -> None:
+        require_positive(path, "accuracy", self.accuracy)
+        require_positive(path, "max_step_s", self.max_step_s)
+
+
+@dc.dataclass
+class ScenarioConfig:
+    name: str = "passive"
+    controller: str = "zero-torque"
+    #: Model parameter file ("" = the defaults, models/params/default.yaml).
+    params_file: str = ""
+    #: Model configuration: "sim" (ankles locked, point feet) or "full".
+    model_config: str = "sim"
+    plant: PlantConfig = dc.field(default_factory=PlantConfig)
+    initial: InitialPose = dc.field(default_factory=InitialPose)
+    integrator: IntegratorConfig = dc.field(default_factory=IntegratorConfig)
+    #: Stop after this many steps (impacts) or this much simulated time.
+    steps: int = 20
+    max_sim_time_s: float = 10.0
+    #: Period of the logs (s).
+    log_period_s: float = 0.002
+    #: Whether a fall is a failed run (exit code 1); the passive drop expects one.
+    fall_is_failure: bool = True
+
+    def validate(self, path: str) -> None:
+        if self.model_config not in ("sim", "full"):
+            raise UserError(f"{path}model_config must be 'sim' or 'full'")
+        if self.steps < 0:
+            raise UserError(f"{path}steps must be >= 0, got {self.steps}")
+        require_positive(path, "max_sim_time_s", self.max_sim_time_s)
+        require_positive(path, "log_period_s", self.log_period_s)
+
+
+def _passive() -> ScenarioConfig:
+    """Released from a slightly crouched standing pose with zero torque: it falls."""
+    return ScenarioConfig(
+        name="passive", controller="zero-torque", steps=20, max_sim_time_s=5.0,
+        fall_is_failure=False,
+        initial=InitialPose(domain="ps", torso_pitch_deg=3.0, left_hip_deg=4.0,
+                            left_knee_deg=8.0, right_hip_deg=2.0, prosthesis_knee_deg=4.0))
+
+
+SCENARIOS = {"passive": _passive}
+CONTROLLERS = {"passive": ("zero-torque",)}
+
+
+def scenario_names() -> list[str]:
+    return sorted(SCENARIOS)
+
+
+def load_scenario(name: str, config_file: Path | str | None = None,
+                  controller: str | None = None, steps: int | None = None) -> ScenarioConfig:
+    """The named scenario, overridden by a YAML file and by CLI flags."""
+    if name not in SCENARIOS:
+        raise UserError(f"unknown scenario '{name}' (valid: {', '.join(scenario_names())})")
+    config = SCENARIOS[name]()
+    if config_file:
+        config = load_typed(ScenarioConfig, filename=config_file, defaults=config)
+    if controller is not None:
+        config.controller = controller
+    if steps is not None:
+        config.steps = steps
+    valid = CONTROLLERS.get(config.name, CONTROLLERS[name])
+    if config.controller not in valid:
+        raise UserError(f"unknown controller '{config.controller}' for scenario "
+                        f"'{config.name}' (valid: {', '.join(valid)})")
+    from drake_prosthesis.config_io import validate_tree
+    validate_tree(config)
+    return config

@@ -1,0 +1,147 @@
+"""Running a scenario: initial pose, integrator, stop conditions, summary and logs."""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import math
+import time
+
+import numpy as np
+from pydrake.geometry import Meshcat
+from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
+from pydrake.systems.framework import EventStatus
+
+from drake_prosthesis.diagram import BuiltDiagram, build_diagram
+from drake_prosthesis.hybrid_plant import DOMAINS, HumanProsthesisPlant
+from drake_prosthesis.scenarios import InitialPose, ScenarioConfig
+
+_POSE_JOINTS = {"torso_pitch_deg": "base_pitch", "left_hip_deg": "left_hip",
+                "left_knee_deg": "left_knee", "right_hip_deg": "right_hip",
+                "prosthesis_knee_deg": "prosthesis_knee"}
+
+
+@dc.dataclass
+class SimulationResult:
+    summary: dict
+    logs: dict[str, np.ndarray]
+    html: str | None = None
+
+    @property
+    def fell(self) -> bool:
+        return bool(self.summary["fell"])
+
+
+def initial_state(plant: HumanProsthesisPlant, pose: InitialPose
+                  ) -> tuple[np.ndarray, np.ndarray, int]:
+    """q from the pose's joint angles, with the stance foot moved to the origin."""
+    model = plant.model
+    q = np.zeros(model.nq)
+    for field, joint in _POSE_JOINTS.items():
+        q[model.q_index(joint)] = math.radians(getattr(pose, field))
+    domain = DOMAINS.index(pose.domain)
+    v = np.zeros(model.nv)
+    model.set_state(q, v)
+    foot = model.point_position(plant.feet[domain])
+    q[model.q_index("base_x")] -= foot[0]
+    q[model.q_index("base_z")] -= foot[1]
+    return q, v, domain
+
+
+def simulate(config: ScenarioConfig, *, html: bool = False, progress: bool = False
+             ) -> SimulationResult:
+    """Runs ``config`` until its step count, its time limit, a fall or Ctrl-C."""
+    meshcat = Meshcat() if html else None
+    built = build_diagram(config, meshcat)
+    simulator = Simulator(built.diagram)
+    root = simulator.get_mutable_context()
+    plant = built.plant
+    plant_context = plant.GetMyMutableContextFromRoot(root)
+    q0, v0, domain = initial_state(plant, config.initial)
+    plant.set_initial_state(plant_context, q0, v0, domain)
+
+    ResetIntegratorFromFlags(simulator, "runge_kutta3", config.integrator.max_step_s)
+    simulator.get_mutable_integrator().set_target_accuracy(config.integrator.accuracy)
+    root.SetAccuracy(config.integrator.accuracy)
+    stop = {"reason": "time limit"}
+
+    def monitor(context):
+        h = plant.hybrid(plant.GetMyContextFromRoot(context))
+        if h.fell:
+            stop["reason"] = "fell"
+            return EventStatus.ReachedTermination(plant, "fell")
+        if config.steps and h.steps >= config.steps:
+            stop["reason"] = "steps"
+            return EventStatus.ReachedTermination(plant, "steps completed")
+        return EventStatus.Succeeded()
+
+    simulator.set_monitor(monitor)
+    if built.visualizer is not None:
+        built.visualizer.StartRecording()
+    wall0 = time.perf_counter()
+    simulator.Initialize()
+    interrupted = _advance(simulator, config.max_sim_time_s, stop, progress)
+    wall = time.perf_counter() - wall0
+    html_text = None
+    if built.visualizer is not None:
+        built.visualizer.StopRecording()
+        built.visualizer.PublishRecording()
+        html_text = meshcat.StaticHtml()
+    logs = collect_logs(built, root)
+    summary = summarize(config, plant, plant_context, logs, wall, stop["reason"], interrupted)
+    return SimulationResult(summary, logs, html_text)
+
+
+def _advance(simulator: Simulator, t_end: float, stop: dict, progress: bool) -> bool:
+    """Advances in slices (for the progress bar); returns True on Ctrl-C."""
+    from tqdm import tqdm
+
+    bar = tqdm(total=round(t_end, 3), unit="sim s", disable=not progress, leave=False)
+    context = simulator.get_context()
+    try:
+        while context.get_time() < t_end and stop["reason"] == "time limit":
+            t0 = context.get_time()
+            simulator.AdvanceTo(min(t_end, t0 + 0.05))
+            bar.update(round(context.get_time() - t0, 6))
+    except KeyboardInterrupt:
+        stop["reason"] = "interrupted"
+        return True
+    finally:
+        bar.close()
+    return False
+
+
+def collect_logs(built: BuiltDiagram, root) -> dict[str, np.ndarray]:
+    logs = {}
+    for name, logger in built.loggers.items():
+        log = logger.FindLog(root)
+        logs.setdefault("t", log.sample_times().copy())
+        logs[name] = log.data().T.copy()
+    model = built.plant.model
+    logs["joint_names"] = np.array(model.joint_names())
+    return logs
+
+
+def summarize(config: ScenarioConfig, plant: HumanProsthesisPlant, plant_context,
+              logs: dict[str, np.ndarray], wall: float, reason: str, interrupted: bool) -> dict:
+    h = plant.hybrid(plant_context)
+    t = plant_context.get_time()
+    residual = logs["constraint_residual"]
+    return {
+        "scenario": config.name,
+        "controller": config.controller,
+        "steps_completed": int(h.steps),
+        "fell": bool(h.fell),
+        "fall_time_s": float(h.t_fall) if h.fell else None,
+        "fall_message": plant.fall_message(plant_context) or None,
+        "stop_reason": reason,
+        "interrupted": interrupted,
+        "sim_time_s": t,
+        "wall_time_s": wall,
+        "real_time_factor": t / wall if wall > 0 else math.inf,
+        "diagnostics": {
+            "constraint_residual_max": float(residual[:, 0].max()) if len(residual) else 0.0,
+            "constraint_velocity_residual_max":
+                float(residual[:, 1].max()) if len(residual) else 0.0,
+            "log_samples": int(len(logs["t"])),
+        },
+    }

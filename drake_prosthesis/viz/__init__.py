@@ -1,0 +1,1 @@
+"""What users look at: Meshcat replays and block diagrams."""

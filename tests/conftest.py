@@ -1,0 +1,46 @@
+"""Shared fixtures: the generated models, loaded once per test session."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from drake_prosthesis.model_generation import model_path
+from drake_prosthesis.params import ModelParams
+from drake_prosthesis.planar_model import PlanarModel
+
+
+def load(model: str, config: str) -> PlanarModel:
+    return PlanarModel(model_path(ModelParams(), model, config))
+
+
+@pytest.fixture(scope="session")
+def full_sim() -> PlanarModel:
+    return load("human_prosthesis", "sim")
+
+
+@pytest.fixture(scope="session")
+def full() -> PlanarModel:
+    return load("human_prosthesis", "full")
+
+
+@pytest.fixture(scope="session")
+def sub_sim() -> PlanarModel:
+    return load("prosthesis", "sim")
+
+
+@pytest.fixture(scope="session")
+def sub_full() -> PlanarModel:
+    return load("prosthesis", "full")
+
+
+def random_state(model: PlanarModel, seed: int, interface_rigid: bool = True):
+    """A random (q, q̇) with the interface at rest (q_f = 0, q̇_f = 0)."""
+    rng = np.random.default_rng(seed)
+    q = rng.normal(scale=0.4, size=model.nq)
+    v = rng.normal(scale=1.0, size=model.nv)
+    if interface_rigid:
+        for j in ("socket_x", "socket_z", "socket_pitch"):
+            q[model.q_index(j)] = 0.0
+            v[model.v_index(j)] = 0.0
+    return q, v
