@@ -46,7 +46,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _simulate(args) -> int:
-    from drake_prosthesis.outputs import write_json, write_npz, write_text
+    from drake_prosthesis.files import write_json, write_npz, write_text
     from drake_prosthesis.report import format_summary
     from drake_prosthesis.scenarios import load_scenario
     from drake_prosthesis.simulation import simulate

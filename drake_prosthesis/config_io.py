@@ -32,6 +32,13 @@ def _check_keys(raw: object, schema: type, path: str) -> None:
         if wrong_bool or not isinstance(raw, kinds):
             raise UserError(f"'{path.rstrip('.')}' must be {what}, got {raw!r}")
         return
+    if typing.get_origin(schema) is list:
+        if not isinstance(raw, list):
+            raise UserError(f"'{path.rstrip('.')}' must be a list, got {raw!r}")
+        (item,) = typing.get_args(schema)
+        for i, value in enumerate(raw):
+            _check_keys(value, item, f"{path.rstrip('.')}[{i}].")
+        return
     if dataclasses.is_dataclass(schema) and not isinstance(raw, dict):
         raise UserError(f"'{path.rstrip('.')}' must be a mapping of keys to values")
     if not dataclasses.is_dataclass(schema):
@@ -47,6 +54,10 @@ def _check_keys(raw: object, schema: type, path: str) -> None:
 
 def validate_tree(obj: object, path: str = "") -> None:
     """Calls ``validate()`` on ``obj`` and every dataclass inside it."""
+    if isinstance(obj, list):
+        for i, item in enumerate(obj):
+            validate_tree(item, f"{path.rstrip('.')}[{i}].")
+        return
     if not dataclasses.is_dataclass(obj):
         return
     for f in dataclasses.fields(obj):

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from pydrake.systems.framework import Diagram
 
-from drake_prosthesis.outputs import write_text
+from drake_prosthesis.files import write_text
 
 
 def diagram_dot(diagram: Diagram, max_depth: int = 1) -> str:
@@ -23,6 +23,6 @@ def write_block_diagram(diagram: Diagram, out_dir: Path, stem: str) -> list[Path
     if dot is not None:
         svg = subprocess.run([dot, "-Tsvg"], input=dot_text.encode(), capture_output=True,
                              check=True).stdout
-        from drake_prosthesis.outputs import atomic_write_bytes
+        from drake_prosthesis.files import atomic_write_bytes
         paths.append(atomic_write_bytes(out_dir / f"{stem}.svg", svg))
     return paths

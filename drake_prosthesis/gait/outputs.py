@@ -1,0 +1,53 @@
+"""Outputs y = y_a(q) − y_d(τ(q), α) and the terms of eq. "yddot" (paper §III-A).
+
+The actual outputs are joint angles; the desired ones are Bézier polynomials
+in τ. For position-modulating outputs ÿ = J_y q̈ + J̇_y q̇ with
+
+    J_y = ∂y_a/∂q − y_d'(τ) J_τ,
+    J̇_y q̇ = −y_d''(τ) τ̇² − y_d'(τ) J̇_τ q̇.
+
+τ is saturated to [0, 1]; outside it the desired outputs hold their end values.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+
+import numpy as np
+
+from drake_prosthesis.gait.bezier import bezier_with_derivatives
+from drake_prosthesis.gait.phase_variable import phase
+from drake_prosthesis.planar_model import PlanarModel
+
+
+@dc.dataclass
+class OutputTerms:
+    """y, ẏ, J_y, J̇_y q̇ and the desired values, at one state."""
+
+    y: np.ndarray
+    y_dot: np.ndarray
+    J: np.ndarray
+    Jdot_v: np.ndarray
+    y_desired: np.ndarray
+    tau: float
+
+
+def output_terms(model: PlanarModel, q: np.ndarray, v: np.ndarray, joints: list[str],
+                 alpha: np.ndarray, stance_sole: str, theta_plus: float,
+                 theta_minus: float) -> OutputTerms:
+    """Outputs of the joints ``joints`` against Bézier coefficients ``alpha``."""
+    model.set_state(q, v)
+    ph = phase(model, stance_sole, theta_plus, theta_minus, v)
+    inside = 0.0 <= ph.tau <= 1.0
+    s = min(max(ph.tau, 0.0), 1.0)
+    yd, dyd, ddyd = bezier_with_derivatives(alpha, s)
+    if not inside:
+        dyd, ddyd = np.zeros_like(dyd), np.zeros_like(ddyd)
+    Ja = np.zeros((len(joints), model.nv))
+    Ja[np.arange(len(joints)), [model.v_index(j) for j in joints]] = 1.0
+    ya = q[[model.q_index(j) for j in joints]]
+    J = Ja - np.outer(dyd, ph.J)
+    y = ya - yd
+    y_dot = J @ v
+    Jdot_v = -ddyd * ph.tau_dot**2 - dyd * ph.Jdot_v
+    return OutputTerms(y, y_dot, J, Jdot_v, yd, ph.tau)
