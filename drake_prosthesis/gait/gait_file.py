@@ -41,6 +41,18 @@ class DomainGait:
     def alpha(self) -> np.ndarray:
         return np.array(self.bezier, dtype=float)
 
+    def subset(self, joints: list[str]) -> "DomainGait":
+        """The same domain with only the outputs of ``joints`` (e.g. the prosthesis's)."""
+        rows = [self.outputs.index(j) for j in joints]
+        return dc.replace(self, outputs=list(joints), bezier=[self.bezier[i] for i in rows])
+
+    def prosthesis_part(self) -> "DomainGait":
+        """The prosthesis's own outputs (what the prosthesis controller tracks)."""
+        return self.subset([j for j in self.outputs if j.startswith("prosthesis_")])
+
+    def human_part(self) -> "DomainGait":
+        return self.subset([j for j in self.outputs if not j.startswith("prosthesis_")])
+
     def validate(self, path: str) -> None:
         if self.name not in ("ps", "pns"):
             raise UserError(f"{path}name must be 'ps' or 'pns', got '{self.name}'")

@@ -1,0 +1,148 @@
+"""The ID-CLF-QP of paper eq. 8 (+F_f) and eq. 9 (+𝓕^est), after Reher & Ames.
+
+Decision variables Υ = (q̈̄, u_s, λ̄_h, δ). Per tick
+
+    min  ‖J̇_c q̄̇ + J_c q̈̄ − μ_pd‖² + σ W(Υ) + ρ δ
+    s.t. D̄ q̈̄ + H̄ = B̄ u_s + J̄_hᵀ λ̄_h + F                              (eq. 4)
+         L_F V + L_G V (J̇_y q̄̇ + J_y q̈̄) ≤ −(γ/ε) V + δ,   δ ≥ 0
+         −u_max ≤ u_s ≤ u_max
+
+with J_c = (J_y; J̄_h), μ_pd = (ν_pd; 0): the outputs track ν_pd and the
+stance-foot constraint is soft, as in the paper. F is the interaction term:
+J̄_fᵀ F_f (ID-CLF-QP+F_f), the residual-dynamics estimate 𝓕^avg (+F_est), or
+zero (the force-blind ID-CLF-QP). No inertia matrix is inverted.
+
+The program is built once with zero matrices; each tick only the
+coefficients change (``UpdateCoefficients``, ``set_bounds``) and OSQP solves.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import time
+
+import numpy as np
+from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
+
+from drake_prosthesis.control.res_clf import RESCLF
+from drake_prosthesis.gait.gait_file import DomainGait
+from drake_prosthesis.gait.outputs import OutputTerms, output_terms
+from drake_prosthesis.subsystem import ProsthesisSubsystem
+
+OSQP_SOLVED = 1  # OSQP's status_val for "solved" ("solved inaccurate" also reports success)
+
+
+@dc.dataclass
+class QPWeights:
+    """σ (regularization W(Υ) = ‖Υ‖²) and ρ (relaxation) of eq. 8-9."""
+
+    sigma: float = 1e-7
+    rho: float = 1e4
+
+
+@dc.dataclass
+class QPResult:
+    u: np.ndarray
+    lam: np.ndarray
+    qdd: np.ndarray
+    delta: float
+    V: float
+    Vdot: float
+    bound: float
+    status: int
+    solve_time_s: float
+    outputs: OutputTerms
+
+    @property
+    def success(self) -> bool:
+        return self.status == OSQP_SOLVED and bool(np.all(np.isfinite(self.u)))
+
+
+class IDCLFQP:
+    """The stance-phase ID-CLF-QP on the prosthesis subsystem model (ps domain)."""
+
+    def __init__(self, subsystem: ProsthesisSubsystem, clf: RESCLF, u_max: np.ndarray,
+                 weights: QPWeights | None = None):
+        self.sub = subsystem
+        self.model = subsystem.model
+        self.clf = clf
+        self.weights = weights or QPWeights()
+        self.u_max = np.asarray(u_max, float)
+        nv, nu = self.model.nv, self.model.B.shape[1]
+        self.contacts = subsystem.stance_constraints()
+        nh = sum(c.size for c in self.contacts)
+        self.sizes = (nv, nu, nh)
+        prog = MathematicalProgram()
+        self.qdd = prog.NewContinuousVariables(nv, "qdd")
+        self.u = prog.NewContinuousVariables(nu, "u_s")
+        self.lam = prog.NewContinuousVariables(nh, "lambda_h")
+        self.delta = prog.NewContinuousVariables(1, "delta")
+        self.vars = np.concatenate([self.qdd, self.u, self.lam, self.delta])
+        n = len(self.vars)
+        self.cost = prog.AddQuadraticCost(np.eye(n), np.zeros(n), self.vars, is_convex=True)
+        self.dynamics = prog.AddLinearEqualityConstraint(np.zeros((nv, n)), np.zeros(nv),
+                                                         self.vars)
+        self.clf_constraint = prog.AddLinearConstraint(np.zeros((1, n)), np.array([-np.inf]),
+                                                       np.zeros(1), self.vars)
+        self.torque_box = prog.AddBoundingBoxConstraint(-self.u_max, self.u_max, self.u)
+        prog.AddBoundingBoxConstraint(0.0, np.inf, self.delta)
+        self.prog = prog
+        self.solver = OsqpSolver()
+        self.options = SolverOptions()
+        for key, value in (("eps_abs", 1e-7), ("eps_rel", 1e-7), ("max_iter", 20000),
+                           ("polishing", 1), ("verbose", 0)):
+            self.options.SetOption(OsqpSolver.id(), key, value)
+        # Constant blocks of the matrices, filled in place each tick.
+        self._Q = np.zeros((n, n))
+        self._b = np.zeros(n)
+        self._Aeq = np.zeros((nv, n))
+        self._Aeq[:, nv:nv + nu] = -self.model.B
+        self._Aclf = np.zeros((1, n))
+        self._Aclf[0, -1] = -1.0
+
+    def solve(self, q: np.ndarray, v: np.ndarray, gait: DomainGait, force: np.ndarray
+              ) -> QPResult:
+        """One tick: update the QP at (q̄, q̄̇) with the interaction term ``force``."""
+        nv, nu, nh = self.sizes
+        w = self.weights
+        out = output_terms(self.model, q, v, gait.outputs, gait.alpha, gait.stance_foot,
+                           gait.theta_plus, gait.theta_minus)
+        m = self.model
+        D, H = m.mass_matrix(), m.bias()
+        J_h = np.vstack([m.point_jacobian(c.frame, c.axes) for c in self.contacts])
+        Jdot_h_v = np.concatenate([m.point_bias_acceleration(c.frame, c.axes)
+                                   for c in self.contacts])
+        xi = np.concatenate([out.y, out.y_dot])
+        V, LfV, LgV = self.clf.V(xi), self.clf.LfV(xi), self.clf.LgV(xi)
+        nu_pd = self.clf.nu_pd(out.y, out.y_dot)
+
+        J_c = np.vstack([out.J, J_h])
+        r_c = np.concatenate([out.Jdot_v - nu_pd, Jdot_h_v])
+        Q, b = self._Q, self._b
+        Q[:] = 0.0
+        Q[:nv, :nv] = 2.0 * J_c.T @ J_c
+        Q[np.diag_indices_from(Q)] += 2.0 * w.sigma
+        b[:] = 0.0
+        b[:nv] = 2.0 * J_c.T @ r_c
+        b[-1] = w.rho
+        self.cost.evaluator().UpdateCoefficients(Q, b, is_convex=True)
+
+        self._Aeq[:, :nv] = D
+        self._Aeq[:, nv + nu:nv + nu + nh] = -J_h.T
+        self.dynamics.evaluator().UpdateCoefficients(self._Aeq, force - H)
+
+        bound = -self.clf.rate * V
+        self._Aclf[0, :nv] = LgV @ out.J
+        ub = bound - LfV - LgV @ out.Jdot_v
+        self.clf_constraint.evaluator().UpdateCoefficients(
+            self._Aclf, np.array([-np.inf]), np.array([ub]))
+
+        t0 = time.perf_counter()
+        result = self.solver.Solve(self.prog, None, self.options)
+        solve_time = time.perf_counter() - t0
+        status = int(result.get_solver_details().status_val)
+        x = result.GetSolution(self.vars)
+        qdd, u = x[:nv], x[nv:nv + nu]
+        lam, delta = x[nv + nu:nv + nu + nh], float(x[-1])
+        Vdot = LfV + float(LgV @ (out.Jdot_v + out.J @ qdd))
+        return QPResult(u, lam, qdd, delta, V, Vdot, bound, status, solve_time, out)

@@ -1,0 +1,212 @@
+"""The prosthesis controller: a discrete LeafSystem at the controller's rate.
+
+In prosthesis stance (ps) it runs the configured stance law — the
+model-independent ``pd`` baseline or one of the ID-CLF-QP variants of eq.
+8-9 (``id-clf-qp``, ``id-clf-qp-ff``, ``id-clf-qp-fest``) — and in swing
+(pns) the swing law (feedback linearization of the knee, or PD). Its
+outputs are held between ticks (a zero-order hold).
+
+It reads only what a prosthesis could: its own state x̄ = (q̄, q̄̇) (from the
+sensor system), the domain (foot switch), the swing phase, the force
+estimator's 𝓕^avg, and — only for ``id-clf-qp-ff``, as in the paper's
+simulation — the plant's exact F_f.
+
+A QP that fails (or is only "solved inaccurate") never reaches the motor:
+that tick falls back to the PD law and is counted. Every torque is clipped
+to the motor limits.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+
+import numpy as np
+from pydrake.common.containers import namedview
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from drake_prosthesis.config_io import require_positive
+from drake_prosthesis.control.id_clf_qp import IDCLFQP, QPWeights
+from drake_prosthesis.control.joint_laws import (
+    pd_torque,
+    swing_feedback_linearization,
+    swing_outputs,
+)
+from drake_prosthesis.control.res_clf import RESCLF
+from drake_prosthesis.errors import UserError
+from drake_prosthesis.gait.gait_file import Gait
+from drake_prosthesis.gait.outputs import output_terms
+from drake_prosthesis.hybrid_plant import PS
+from drake_prosthesis.subsystem import ProsthesisSubsystem
+
+STANCE_LAWS = ("pd", "id-clf-qp", "id-clf-qp-ff", "id-clf-qp-fest")
+SWING_LAWS = ("feedback-linearization", "pd")
+SWING_FORCES = ("exact", "estimate", "none")
+
+Diagnostics = namedview("Diagnostics", [
+    "domain", "tau", "y", "y_dot", "y_desired", "V", "Vdot", "bound", "delta", "qp_status",
+    "qp_solve_us", "qp_solved", "qp_failed", "fallback", "u", "estimate_available"])
+
+
+@dc.dataclass
+class ProsthesisControlConfig:
+    """The prosthesis side. Defaults: the paper's simulation (1 kHz, N = 1)."""
+
+    stance: str = "id-clf-qp-fest"
+    swing: str = "feedback-linearization"
+    #: Force used by the swing feedback linearization (the paper's simulation
+    #: computes it from the model: "exact").
+    swing_force: str = "exact"
+    rate_hz: float = 1000.0
+    #: RES-CLF: ε and the diagonal of Q (for ξ = (y, ẏ)).
+    epsilon: float = 0.1
+    clf_q_diag: list[float] = dc.field(default_factory=lambda: [1.0, 1.0])
+    qp_sigma: float = 1e-7
+    qp_rho: float = 1e4
+    #: PD gains on the knee (Nm/rad, Nm s/rad): the stance baseline and fallback.
+    pd_kp: float = 300.0
+    pd_kd: float = 15.0
+    #: Swing feedback linearization gains (1/s², 1/s).
+    swing_kp: float = 400.0
+    swing_kd: float = 40.0
+    #: Force estimator average length N (eq. 12).
+    estimator_n: int = 1
+
+    def validate(self, path: str) -> None:
+        for name, valid in (("stance", STANCE_LAWS), ("swing", SWING_LAWS),
+                            ("swing_force", SWING_FORCES)):
+            if getattr(self, name) not in valid:
+                raise UserError(f"unknown {path}{name} '{getattr(self, name)}' "
+                                f"(valid: {', '.join(valid)})")
+        require_positive(path, "rate_hz", self.rate_hz)
+        if not 0 < self.epsilon < 1:
+            raise UserError(f"{path}epsilon must lie in (0, 1), got {self.epsilon}")
+        if self.estimator_n < 1:
+            raise UserError(f"{path}estimator_n must be >= 1, got {self.estimator_n}")
+        if len(self.clf_q_diag) != 2 or min(self.clf_q_diag) <= 0:
+            raise UserError(f"{path}clf_q_diag must be two positive numbers")
+
+    @property
+    def period_s(self) -> float:
+        return 1.0 / self.rate_hz
+
+
+class ProsthesisController(LeafSystem):
+    """Stance and swing laws of the prosthesis, updated every ``period_s``.
+
+    Inputs: ``x_bar`` (q̄, q̄̇), ``domain``, ``swing_phase`` (τ, τ̇ in pns),
+    ``F_hat`` (𝓕^avg), ``F_f`` (exact, used by ``id-clf-qp-ff`` only).
+    Outputs (held): ``u_s``, ``Jh_T_lambda`` (J̄_hᵀ λ̄_h of the last QP, for the
+    estimator) and ``diagnostics`` (a ``Diagnostics`` vector).
+    """
+
+    def __init__(self, subsystem: ProsthesisSubsystem, gait: Gait, u_max: np.ndarray,
+                 config: ProsthesisControlConfig):
+        super().__init__()
+        self.sub, self.model, self.config = subsystem, subsystem.model, config
+        self.gait_ps = gait.domain("ps").prosthesis_part()
+        self.gait_pns = gait.domain("pns").prosthesis_part()
+        self.u_max = np.asarray(u_max, float)
+        self.joints = self.gait_ps.outputs
+        self._v_idx = [self.model.v_index(j) for j in self.joints]
+        self._q_idx = [self.model.q_index(j) for j in self.joints]
+        q_diag = np.array(config.clf_q_diag, float)
+        self.clf = RESCLF(len(self.joints), config.epsilon,
+                          np.diag(np.repeat(q_diag, len(self.joints))))
+        self.qp = IDCLFQP(subsystem, self.clf, self.u_max,
+                          QPWeights(config.qp_sigma, config.qp_rho))
+        nq, nv, nu = self.model.nq, self.model.nv, self.model.B.shape[1]
+        self.nq, self.nv, self.nu = nq, nv, nu
+        self.x_port = self.DeclareVectorInputPort("x_bar", nq + nv)
+        self.domain_port = self.DeclareVectorInputPort("domain", 1)
+        self.phase_port = self.DeclareVectorInputPort("swing_phase", 2)
+        self.F_hat_port = self.DeclareVectorInputPort("F_hat", nv)
+        self.F_f_port = self.DeclareVectorInputPort("F_f", 3)
+        self._n_diag = len(Diagnostics._fields)
+        # Discrete state: [u_s | J̄_hᵀλ̄_h | diagnostics | previous domain].
+        self._slices = {"u": slice(0, nu), "JtL": slice(nu, nu + nv),
+                        "diag": slice(nu + nv, nu + nv + self._n_diag)}
+        size = nu + nv + self._n_diag + 1
+        initial = np.zeros(size)
+        initial[-1] = -1.0
+        self._state = self.DeclareDiscreteState(initial)
+        self.DeclarePeriodicDiscreteUpdateEvent(config.period_s, 0.0, self._update)
+        self.DeclareVectorOutputPort("u_s", nu, self._out("u"), {self.xd_ticket()})
+        self.DeclareVectorOutputPort("Jh_T_lambda", nv, self._out("JtL"), {self.xd_ticket()})
+        self.DeclareVectorOutputPort("diagnostics", self._n_diag, self._out("diag"),
+                                     {self.xd_ticket()})
+
+    def _out(self, key: str):
+        s = self._slices[key]
+
+        def calc(context, output: BasicVector) -> None:
+            output.SetFromVector(context.get_discrete_state(0).get_value()[s])
+        return calc
+
+    # --- the tick ------------------------------------------------------------
+    def _update(self, context, discrete_state) -> None:
+        x = self.x_port.Eval(context)
+        q, v = x[:self.nq], x[self.nq:]
+        domain = int(round(self.domain_port.Eval(context)[0]))
+        previous = context.get_discrete_state(0).get_value()[-1]
+        first_tick = domain != int(previous)
+        d = Diagnostics(np.zeros(self._n_diag))
+        d.domain = domain
+        JtL = np.zeros(self.nv)
+        if domain == PS:
+            u, JtL = self._stance(context, q, v, first_tick, d)
+        else:
+            u = self._swing(context, q, v, d)
+        u = np.clip(u, -self.u_max, self.u_max)
+        d.u = u[0]
+        value = np.concatenate([u, JtL, d[:], [domain]])
+        discrete_state.get_mutable_vector(0).SetFromVector(value)
+
+    def _force(self, context, q, v, which: str) -> np.ndarray:
+        if which == "exact":
+            return self.sub.interaction_jacobian(q, v).T @ self.F_f_port.Eval(context)
+        if which == "estimate":
+            return self.F_hat_port.Eval(context)
+        return np.zeros(self.nv)
+
+    def _pd_stance(self, q, v, d) -> np.ndarray:
+        g = self.gait_ps
+        out = output_terms(self.model, q, v, g.outputs, g.alpha, g.stance_foot, g.theta_plus,
+                           g.theta_minus)
+        d.tau, d.y, d.y_dot, d.y_desired = out.tau, out.y[0], out.y_dot[0], out.y_desired[0]
+        return pd_torque(out.y, out.y_dot, self.config.pd_kp, self.config.pd_kd)
+
+    def _stance(self, context, q, v, first_tick: bool, d) -> tuple[np.ndarray, np.ndarray]:
+        law = self.config.stance
+        JtL = np.zeros(self.nv)
+        if law == "pd":
+            return self._pd_stance(q, v, d), JtL
+        which = {"id-clf-qp": "none", "id-clf-qp-ff": "exact", "id-clf-qp-fest": "estimate"}[law]
+        if which == "estimate" and first_tick:
+            # The estimator's history ends at the impact: nothing to estimate from yet.
+            d.fallback = 1.0
+            return self._pd_stance(q, v, d), JtL
+        d.estimate_available = 1.0
+        r = self.qp.solve(q, v, self.gait_ps, self._force(context, q, v, which))
+        out = r.outputs
+        d.tau, d.y, d.y_dot, d.y_desired = out.tau, out.y[0], out.y_dot[0], out.y_desired[0]
+        d.V, d.Vdot, d.bound, d.delta = r.V, r.Vdot, r.bound, r.delta
+        d.qp_status, d.qp_solve_us = r.status, r.solve_time_s * 1e6
+        if not r.success:
+            d.qp_failed, d.fallback = 1.0, 1.0
+            return self._pd_stance(q, v, d), JtL
+        d.qp_solved = 1.0
+        self.model.set_state(q, v)
+        J_h = np.vstack([self.model.point_jacobian(c.frame, c.axes) for c in self.qp.contacts])
+        return r.u, J_h.T @ r.lam
+
+    def _swing(self, context, q, v, d) -> np.ndarray:
+        tau, tau_dot = self.phase_port.Eval(context)
+        g = self.gait_pns
+        y, y_dot, ydd_d = swing_outputs(q[self._q_idx], v[self._v_idx], g.alpha, tau, tau_dot)
+        d.tau, d.y, d.y_dot = tau, y[0], y_dot[0]
+        d.y_desired = q[self._q_idx][0] - y[0]
+        if self.config.swing == "pd":
+            return pd_torque(y, y_dot, self.config.pd_kp, self.config.pd_kd)
+        qdd = ydd_d - self.config.swing_kp * y - self.config.swing_kd * y_dot
+        force = self._force(context, q, v, self.config.swing_force)
+        return swing_feedback_linearization(self.model, q, v, self._v_idx, qdd, force)

@@ -1,0 +1,1 @@
+"""Force estimation (paper §III-B, eq. 10-12)."""

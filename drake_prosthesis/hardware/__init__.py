@@ -1,0 +1,1 @@
+"""Sensors and actuators between the plant and the prosthesis controller."""

@@ -1,0 +1,89 @@
+"""RES-CLF, ID-CLF-QP and the force estimator against independent computations."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import random_state
+from drake_prosthesis.control.id_clf_qp import IDCLFQP, QPWeights
+from drake_prosthesis.control.res_clf import RESCLF
+from drake_prosthesis.gait.gait_file import DomainGait
+from drake_prosthesis.gait.outputs import output_terms
+from drake_prosthesis.gait.phase_variable import stance_leg_angle
+from drake_prosthesis.subsystem import ProsthesisSubsystem
+
+
+@pytest.mark.parametrize("n, eps", [(1, 0.1), (1, 0.05), (2, 0.2)])
+def test_res_clf_care_residual_and_eq6_bounds(n, eps):
+    rng = np.random.default_rng(n)
+    A = rng.normal(size=(2 * n, 2 * n))
+    clf = RESCLF(n, eps, A @ A.T + np.eye(2 * n))
+    assert clf.care_residual() < 1e-9
+    assert np.all(np.linalg.eigvalsh(clf.P) > 0)
+    for _ in range(200):
+        xi = rng.normal(size=2 * n)
+        V, r2 = clf.V(xi), xi @ xi
+        assert clf.c1 * r2 <= V * (1 + 1e-12) and V <= clf.c2 / eps**2 * r2 * (1 + 1e-12)
+        # ν_pd meets the RES-CLF condition V̇ ≤ −(γ/ε) V.
+        nu = clf.nu_pd(xi[:n], xi[n:])
+        assert clf.LfV(xi) + clf.LgV(xi) @ nu <= -clf.rate * V + 1e-9
+
+
+def _stance_gait(model, q, v, seed) -> DomainGait:
+    """Bézier knee outputs around the current state, θ± bracketing the current θ."""
+    model.set_state(q, v)
+    theta = stance_leg_angle(model, "prosthesis_sole", v)[0]
+    rng = np.random.default_rng(seed)
+    knee = q[model.q_index("prosthesis_knee")]
+    return DomainGait(name="ps", stance_foot="prosthesis_sole", theta_plus=theta - 0.3,
+                      theta_minus=theta + 0.3, outputs=["prosthesis_knee"],
+                      bezier=[list(knee + rng.normal(scale=0.2, size=6))])
+
+
+def _feedback_linearizing_torque(sub, q, v, gait, force, clf):
+    """Eq. 7 with the stance constraint hard: u_s so that ÿ = ν_pd (independent of the QP)."""
+    m = sub.model
+    out = output_terms(m, q, v, gait.outputs, gait.alpha, gait.stance_foot, gait.theta_plus,
+                       gait.theta_minus)
+    D, H, B = m.mass_matrix(), m.bias(), m.B
+    J = m.point_jacobian("prosthesis_sole")
+    b = m.point_bias_acceleration("prosthesis_sole")
+    n, k = m.nv, 2
+    Kinv = np.linalg.inv(np.block([[D, -J.T], [J, np.zeros((k, k))]]))
+    M1, M2 = Kinv[:n, :n], Kinv[:n, n:]
+    drift = M1 @ (force - H) - M2 @ b
+    Lg = out.J @ M1 @ B
+    Lf2 = out.J @ drift + out.Jdot_v
+    nu = clf.nu_pd(out.y, out.y_dot)
+    return np.linalg.solve(Lg, nu - Lf2)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_qp_torque_equals_feedback_linearization_when_clf_inactive(sub_sim, seed):
+    sub = ProsthesisSubsystem(sub_sim)
+    q, v = random_state(sub_sim, seed, interface_rigid=False)
+    q[sub_sim.q_index("prosthesis_knee")] = 0.3
+    gait = _stance_gait(sub_sim, q, v, seed)
+    force = np.random.default_rng(seed).normal(scale=200, size=sub_sim.nv)
+    clf = RESCLF(1, 0.1)
+    qp = IDCLFQP(sub, clf, np.array([1e6]), QPWeights(sigma=1e-10, rho=1e4))
+    r = qp.solve(q, v, gait, force)
+    assert r.success and r.delta < 1e-6
+    u_fl = _feedback_linearizing_torque(sub, q, v, gait, force, clf)
+    assert r.u == pytest.approx(u_fl, rel=1e-4, abs=1e-3)
+    # The CLF condition holds at the solution (ν = ν_pd meets it with margin).
+    assert r.Vdot <= r.bound + 1e-6
+
+
+def test_qp_respects_torque_limits_with_relaxation(sub_sim):
+    sub = ProsthesisSubsystem(sub_sim)
+    q, v = random_state(sub_sim, 3, interface_rigid=False)
+    gait = _stance_gait(sub_sim, q, v, 3)
+    gait.bezier = [[b + 1.0 for b in gait.bezier[0]]]  # far off the trajectory
+    qp = IDCLFQP(sub, RESCLF(1, 0.1), np.array([5.0]))
+    r = qp.solve(q, v, gait, np.zeros(sub_sim.nv))
+    assert r.success
+    assert abs(r.u[0]) <= 5.0 + 1e-6
+    assert r.delta > 0  # the CLF condition needed the relaxation
+    assert r.Vdot <= r.bound + r.delta + 1e-5
