@@ -3,6 +3,7 @@
     drake-prosthesis simulate [--scenario passive] [--summary F.json] [--log F.npz] [--html F.html]
     drake-prosthesis models [--params FILE] [--out DIR]
     drake-prosthesis diagram [--scenario NAME] [--out DIR]
+    drake-prosthesis gait [--data FILE] [--out FILE] [--plot FILE]
 
 User errors (unknown scenario or controller, bad config or parameter file)
 print one line and exit with code 2; a run whose walker fell exits with 1
@@ -39,9 +40,21 @@ def _parser() -> argparse.ArgumentParser:
                    help="parameter YAML (default: models/params/default.yaml)")
     m.add_argument("--out", type=Path, default=REPO / "models")
 
+    c = sub.add_parser("compare", help="run the controller variants side by side")
+    c.add_argument("--scenario", default="paper-sim")
+    c.add_argument("--steps", type=int, default=None)
+    c.add_argument("--out", type=Path, default=Path("out/compare"))
+    c.add_argument("--no-progress", action="store_true")
+
     d = sub.add_parser("diagram", help="write the scenario's block diagram (DOT, SVG)")
-    d.add_argument("--scenario", default="passive")
+    d.add_argument("--scenario", default=None, help="scenario (default: passive)")
+    d.add_argument("--all", action="store_true",
+                   help="regenerate the diagrams of every named scenario (the committed ones)")
     d.add_argument("--out", type=Path, default=REPO / "diagrams")
+
+    from drake_prosthesis.gait.command import add_arguments as add_gait_arguments
+    add_gait_arguments(sub.add_parser(
+        "gait", help="optimize the human-like gait from motion capture and write the gait file"))
     return p
 
 
@@ -81,17 +94,39 @@ def _models(args) -> int:
 
 def _diagram(args) -> int:
     from drake_prosthesis.diagram import build_diagram
-    from drake_prosthesis.scenarios import load_scenario
+    from drake_prosthesis.scenarios import load_scenario, scenario_names
     from drake_prosthesis.viz.block_diagram import write_block_diagram
 
-    config = load_scenario(args.scenario)
-    built = build_diagram(config)
-    for path in write_block_diagram(built.diagram, args.out, config.name):
-        print(path)
+    if args.all and args.scenario is not None:
+        raise UserError("diagram: give --scenario NAME or --all, not both")
+    for name in scenario_names() if args.all else [args.scenario or "passive"]:
+        config = load_scenario(name)
+        built = build_diagram(config)
+        for path in write_block_diagram(built.diagram, args.out, config.name):
+            print(path)
     return 0
 
 
-COMMANDS = {"simulate": _simulate, "models": _models, "diagram": _diagram}
+def _compare(args) -> int:
+    from drake_prosthesis.compare import format_claims, format_table, run_compare
+
+    results, claims = run_compare(args.scenario, args.out / args.scenario, args.steps,
+                                  progress=not args.no_progress)
+    print(format_table({k: r.summary for k, r in results.items()}))
+    print()
+    print(format_claims(claims))
+    print(f"\nwrote {args.out / args.scenario}/ (compare.txt, compare.json, figures, logs)")
+    return 0 if all(c.passed for c in claims) else 1
+
+
+def _gait(args) -> int:
+    from drake_prosthesis.gait.command import run
+
+    return run(args)
+
+
+COMMANDS = {"simulate": _simulate, "compare": _compare, "models": _models, "diagram": _diagram,
+            "gait": _gait}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -37,6 +37,9 @@ class PlanarModel:
         self.world = self.plant.world_frame()
         self._q = np.full(self.nq, np.nan)
         self._v = np.full(self.nv, np.nan)
+        self._frames: dict = {}
+        self._q_index: dict[str, int] = {}
+        self._v_index: dict[str, int] = {}
 
     # --- names -------------------------------------------------------------
     def has_joint(self, name: str) -> bool:
@@ -45,10 +48,14 @@ class PlanarModel:
                 and self.plant.GetJointByName(name).num_positions() == 1)
 
     def q_index(self, joint: str) -> int:
-        return self.plant.GetJointByName(joint).position_start()
+        if joint not in self._q_index:
+            self._q_index[joint] = self.plant.GetJointByName(joint).position_start()
+        return self._q_index[joint]
 
     def v_index(self, joint: str) -> int:
-        return self.plant.GetJointByName(joint).velocity_start()
+        if joint not in self._v_index:
+            self._v_index[joint] = self.plant.GetJointByName(joint).velocity_start()
+        return self._v_index[joint]
 
     def joint_names(self) -> list[str]:
         """Names of the joints with a coordinate, in coordinate order."""
@@ -62,7 +69,9 @@ class PlanarModel:
         return [a.name() for a in sorted(acts, key=lambda a: a.input_start())]
 
     def frame(self, name: str):
-        return self.plant.GetFrameByName(name)
+        if name not in self._frames:
+            self._frames[name] = self.plant.GetFrameByName(name)
+        return self._frames[name]
 
     # --- state -------------------------------------------------------------
     def set_state(self, q: np.ndarray, v: np.ndarray) -> None:

@@ -10,9 +10,13 @@ def _fmt(value) -> str:
 
 
 def format_summary(summary: dict) -> str:
-    """A two-column table of a summary's scalar entries (diagnostics indented)."""
-    rows = [(k, v) for k, v in summary.items() if not isinstance(v, dict | list)]
-    for k, v in summary.get("diagnostics", {}).items():
-        rows.append((f"  {k}", v))
+    """A two-column table of a summary; nested tables (diagnostics, ...) indented."""
+    rows = []
+    for key, value in summary.items():
+        if isinstance(value, dict):
+            rows.append((key, ""))
+            rows.extend((f"  {k}", v) for k, v in value.items())
+        elif not isinstance(value, list):
+            rows.append((key, value))
     width = max(len(k) for k, _ in rows)
-    return "\n".join(f"{k:<{width}}  {_fmt(v)}" for k, v in rows)
+    return "\n".join(f"{k:<{width}}  {_fmt(v)}".rstrip() for k, v in rows)

@@ -9,14 +9,22 @@ import dataclasses as dc
 from pathlib import Path
 
 from drake_prosthesis.config_io import load_typed, require_positive
+from drake_prosthesis.control.human_controller import HumanControlConfig
+from drake_prosthesis.control.prosthesis_controller import STANCE_LAWS, ProsthesisControlConfig
 from drake_prosthesis.errors import UserError
+from drake_prosthesis.hardware.hardware_config import HardwareConfig
 from drake_prosthesis.hybrid_plant import PlantConfig
 
 
 @dc.dataclass
 class InitialPose:
-    """The starting pose, in degrees (flexion positive), stance foot at the origin."""
+    """The starting pose, in degrees (flexion positive), stance foot at the origin.
 
+    With ``from_gait`` the walk starts on the gait's periodic orbit instead:
+    the post-impact state at the start of ps.
+    """
+
+    from_gait: bool = False
     domain: str = "ps"
     torso_pitch_deg: float = 0.0
     left_hip_deg: float = 0.0
@@ -44,7 +52,17 @@ class IntegratorConfig:
 @dc.dataclass
 class ScenarioConfig:
     name: str = "passive"
+    #: "zero-torque", or the prosthesis's stance law (pd, id-clf-qp, id-clf-qp-ff,
+    #: id-clf-qp-fest), which also switches on the human controller.
     controller: str = "zero-torque"
+    #: Gait file ("" = models/gait/default.yaml).
+    gait_file: str = ""
+    prosthesis: ProsthesisControlConfig = dc.field(default_factory=ProsthesisControlConfig)
+    human: HumanControlConfig = dc.field(default_factory=HumanControlConfig)
+    #: "ideal" (the paper's simulation) or "hardware" (encoders, IMU, foot
+    #: switch, motor drive: the paper's experiment, §V).
+    sensors: str = "ideal"
+    hardware: HardwareConfig = dc.field(default_factory=HardwareConfig)
     #: Model parameter file ("" = the defaults, models/params/default.yaml).
     params_file: str = ""
     #: Model configuration: "sim" (ankles locked, point feet) or "full".
@@ -61,6 +79,8 @@ class ScenarioConfig:
     fall_is_failure: bool = True
 
     def validate(self, path: str) -> None:
+        if self.sensors not in ("ideal", "hardware"):
+            raise UserError(f"{path}sensors must be 'ideal' or 'hardware', got '{self.sensors}'")
         if self.model_config not in ("sim", "full"):
             raise UserError(f"{path}model_config must be 'sim' or 'full'")
         if self.steps < 0:
@@ -78,8 +98,30 @@ def _passive() -> ScenarioConfig:
                             left_knee_deg=8.0, right_hip_deg=2.0, prosthesis_knee_deg=4.0))
 
 
-SCENARIOS = {"passive": _passive}
-CONTROLLERS = {"passive": ("zero-torque",)}
+def _paper_sim() -> ScenarioConfig:
+    """The paper's simulation (§IV): ideal sensors, 1 kHz, N = 1, FL swing."""
+    return ScenarioConfig(
+        name="paper-sim", controller="id-clf-qp-fest", steps=20, max_sim_time_s=30.0,
+        initial=InitialPose(from_gait=True), log_period_s=1e-3,
+        prosthesis=ProsthesisControlConfig(rate_hz=1000.0, estimator_n=1,
+                                           swing="feedback-linearization"))
+
+
+def _paper_hardware() -> ScenarioConfig:
+    """The paper's experiment (§V): 200 Hz, N = 10, encoders, IMU, motor limits, PD swing."""
+    config = _paper_sim()
+    config.name = "paper-hardware"
+    config.sensors = "hardware"
+    config.hardware = HardwareConfig(rate_hz=200.0)
+    config.log_period_s = 2e-3
+    config.prosthesis = ProsthesisControlConfig(rate_hz=200.0, estimator_n=10, swing="pd",
+                                                swing_force="none")
+    return config
+
+
+SCENARIOS = {"passive": _passive, "paper-sim": _paper_sim, "paper-hardware": _paper_hardware}
+CONTROLLERS = {"passive": ("zero-torque",), "paper-sim": STANCE_LAWS,
+               "paper-hardware": ("pd", "id-clf-qp", "id-clf-qp-fest")}
 
 
 def scenario_names() -> list[str]:
@@ -96,6 +138,8 @@ def load_scenario(name: str, config_file: Path | str | None = None,
         config = load_typed(ScenarioConfig, filename=config_file, defaults=config)
     if controller is not None:
         config.controller = controller
+    if config.controller in STANCE_LAWS:
+        config.prosthesis.stance = config.controller
     if steps is not None:
         config.steps = steps
     valid = CONTROLLERS.get(config.name, CONTROLLERS[name])

@@ -12,7 +12,11 @@ from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import EventStatus
 
 from drake_prosthesis.diagram import BuiltDiagram, build_diagram
-from drake_prosthesis.hybrid_plant import DOMAINS, HumanProsthesisPlant
+from drake_prosthesis.errors import UserError
+from drake_prosthesis.gait.gait_file import Gait
+from drake_prosthesis.hybrid_plant import DOMAINS, PS, HumanProsthesisPlant
+from drake_prosthesis.impact_map import impact_map
+from drake_prosthesis.metrics import controller_metrics
 from drake_prosthesis.scenarios import InitialPose, ScenarioConfig
 
 _POSE_JOINTS = {"torso_pitch_deg": "base_pitch", "left_hip_deg": "left_hip",
@@ -29,6 +33,30 @@ class SimulationResult:
     @property
     def fell(self) -> bool:
         return bool(self.summary["fell"])
+
+
+def gait_initial_state(plant: HumanProsthesisPlant, gait: Gait
+                       ) -> tuple[np.ndarray, np.ndarray, int]:
+    """The start of ps on the gait's orbit: the impact map of the pns guard state."""
+    model = plant.model
+    pns = gait.domain("pns")
+    if not pns.guard_q:
+        raise UserError("the gait file has no fixed point (guard_q) to start from")
+    q, v = np.zeros(model.nq), np.zeros(model.nv)
+    names = model.joint_names()
+    for i, joint in enumerate(gait.joint_names):
+        if joint not in names:
+            raise UserError(f"gait joint '{joint}' is not in the model {model.urdf.name}")
+        q[model.q_index(joint)] = pns.guard_q[i]
+        v[model.v_index(joint)] = pns.guard_v[i]
+    model.set_state(q, v)
+    foot = model.point_position(plant.feet[PS])
+    q[model.q_index("base_x")] -= foot[0]
+    q[model.q_index("base_z")] -= foot[1]
+    model.set_state(q, v)
+    anchor = model.point_position(plant.feet[PS])
+    v_plus = impact_map(model, plant.constraints(PS, anchor), q, v).v_plus
+    return q, v_plus, PS
 
 
 def initial_state(plant: HumanProsthesisPlant, pose: InitialPose
@@ -56,7 +84,10 @@ def simulate(config: ScenarioConfig, *, html: bool = False, progress: bool = Fal
     root = simulator.get_mutable_context()
     plant = built.plant
     plant_context = plant.GetMyMutableContextFromRoot(root)
-    q0, v0, domain = initial_state(plant, config.initial)
+    if config.initial.from_gait:
+        q0, v0, domain = gait_initial_state(plant, built.gait)
+    else:
+        q0, v0, domain = initial_state(plant, config.initial)
     plant.set_initial_state(plant_context, q0, v0, domain)
 
     ResetIntegratorFromFlags(simulator, "runge_kutta3", config.integrator.max_step_s)
@@ -88,6 +119,11 @@ def simulate(config: ScenarioConfig, *, html: bool = False, progress: bool = Fal
         html_text = meshcat.StaticHtml()
     logs = collect_logs(built, root)
     summary = summarize(config, plant, plant_context, logs, wall, stop["reason"], interrupted)
+    if built.controller is not None:
+        ctrl = built.controller
+        summary.update(controller_metrics(
+            logs, summary["steps_completed"], ctrl.u_max, config.prosthesis.period_s,
+            built.gait.domain("ps").human_part().outputs))
     return SimulationResult(summary, logs, html_text)
 
 
@@ -111,10 +147,12 @@ def _advance(simulator: Simulator, t_end: float, stop: dict, progress: bool) -> 
 
 
 def collect_logs(built: BuiltDiagram, root) -> dict[str, np.ndarray]:
+    from drake_prosthesis.diagram import LOGGED_PORTS
     logs = {}
     for name, logger in built.loggers.items():
         log = logger.FindLog(root)
-        logs.setdefault("t", log.sample_times().copy())
+        time_key = "t" if name in LOGGED_PORTS or name == "human_y" else "t_ticks"
+        logs.setdefault(time_key, log.sample_times().copy())
         logs[name] = log.data().T.copy()
     model = built.plant.model
     logs["joint_names"] = np.array(model.joint_names())

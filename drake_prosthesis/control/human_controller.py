@@ -12,12 +12,12 @@ controller reads the full state: it stands for the human, whom the
 prosthesis knows nothing about.
 """
 
-from __future__ import annotations
 
 import dataclasses as dc
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from drake_prosthesis.constraints import stack
 from drake_prosthesis.gait.gait_file import Gait
@@ -31,14 +31,22 @@ class HumanControlConfig:
 
     kp: float = 400.0
     kd: float = 40.0
+    #: Update rate (Hz) of the human's torque, held between updates; 0 makes the
+    #: controller continuous (recomputed at every integrator stage: exact, slower).
+    rate_hz: float = 1000.0
+
+    def validate(self, path: str) -> None:
+        from drake_prosthesis.errors import UserError
+        if self.rate_hz < 0:
+            raise UserError(f"{path}rate_hz must be >= 0 (0 = continuous)")
 
 
 class HumanController(LeafSystem):
-    """u_r from the full state and the prosthesis torque (continuous, feedthrough).
+    """u_r from the full state and the prosthesis torque (held at ``rate_hz``, or
+    continuous with feedthrough).
 
-    Inputs: ``x`` (full state), ``u_s`` (prosthesis torque). Output: ``u_r``.
-    The domain and stance anchor come from the plant's context through
-    ``plant.hybrid`` — read from the ``domain`` input.
+    Inputs: ``x`` (full state), ``u_s`` (prosthesis torque), ``domain``.
+    Outputs: ``u_r`` and ``y`` (the human's output errors, for the logs).
     """
 
     def __init__(self, plant: HumanProsthesisPlant, gait: Gait, config: HumanControlConfig):
@@ -51,9 +59,30 @@ class HumanController(LeafSystem):
         self.x_port = self.DeclareVectorInputPort("x", self.model.nq + self.model.nv)
         self.u_s_port = self.DeclareVectorInputPort("u_s", len(self._s))
         self.domain_port = self.DeclareVectorInputPort("domain", 1)
-        self.DeclareVectorOutputPort("u_r", len(self._r), self._calc)
+        n_r, n_out = len(self._r), len(self.gaits[0].outputs)
+        if config.rate_hz > 0:
+            # Held: state [u_r | y], updated periodically.
+            self._held = self.DeclareDiscreteState(n_r + n_out)
+            self.DeclarePeriodicDiscreteUpdateEvent(1.0 / config.rate_hz, 0.0, self._update)
+            self.DeclareInitializationDiscreteUpdateEvent(self._update)
+            def law(c):
+                return np.split(c.get_discrete_state(0).get_value(), [n_r])
+            prerequisites = {self.xd_ticket()}
+        else:
+            cache = self.DeclareCacheEntry(
+                "feedback linearization", ValueProducer(
+                    allocate=lambda: AbstractValue.Make((np.zeros(0), np.zeros(0))),
+                    calc=lambda c, value: value.set_value(self._law(c))))
+            law = cache.Eval
+            prerequisites = {self.all_sources_ticket()}
+        self.DeclareVectorOutputPort("u_r", n_r, lambda c, o: o.SetFromVector(law(c)[0]),
+                                     prerequisites)
+        self.DeclareVectorOutputPort("y", n_out, lambda c, o: o.SetFromVector(law(c)[1]),
+                                     prerequisites)
 
-    def torque(self, q: np.ndarray, v: np.ndarray, u_s: np.ndarray, domain: int) -> np.ndarray:
+    def torque(self, q: np.ndarray, v: np.ndarray, u_s: np.ndarray, domain: int
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """u_r and the output errors y of the human's outputs."""
         m, g = self.model, self.gaits[domain]
         out = output_terms(m, q, v, g.outputs, g.alpha, g.stance_foot, g.theta_plus,
                            g.theta_minus)
@@ -69,10 +98,13 @@ class HumanController(LeafSystem):
         qdd_drift = sol[:n, -2] + sol[:n, -1]
         nu = -self.config.kp * out.y - self.config.kd * out.y_dot
         A = out.J @ qdd_per_u_r
-        return np.linalg.solve(A, nu - out.J @ qdd_drift - out.Jdot_v)
+        return np.linalg.solve(A, nu - out.J @ qdd_drift - out.Jdot_v), out.y
 
-    def _calc(self, context, output: BasicVector) -> None:
+    def _law(self, context) -> tuple[np.ndarray, np.ndarray]:
         x = self.x_port.Eval(context)
         nq = self.model.nq
         domain = int(round(self.domain_port.Eval(context)[0]))
-        output.SetFromVector(self.torque(x[:nq], x[nq:], self.u_s_port.Eval(context), domain))
+        return self.torque(x[:nq], x[nq:], self.u_s_port.Eval(context), domain)
+
+    def _update(self, context, discrete_state) -> None:
+        discrete_state.get_mutable_vector(0).SetFromVector(np.concatenate(self._law(context)))

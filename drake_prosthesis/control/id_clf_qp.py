@@ -38,6 +38,7 @@ class QPWeights:
 
     sigma: float = 1e-7
     rho: float = 1e4
+    max_iter: int = 20000
 
 
 @dc.dataclass
@@ -52,6 +53,7 @@ class QPResult:
     status: int
     solve_time_s: float
     outputs: OutputTerms
+    J_h: np.ndarray
 
     @property
     def success(self) -> bool:
@@ -89,7 +91,8 @@ class IDCLFQP:
         self.prog = prog
         self.solver = OsqpSolver()
         self.options = SolverOptions()
-        for key, value in (("eps_abs", 1e-7), ("eps_rel", 1e-7), ("max_iter", 20000),
+        for key, value in (("eps_abs", 1e-7), ("eps_rel", 1e-7),
+                           ("max_iter", self.weights.max_iter),
                            ("polishing", 1), ("verbose", 0)):
             self.options.SetOption(OsqpSolver.id(), key, value)
         # Constant blocks of the matrices, filled in place each tick.
@@ -145,4 +148,4 @@ class IDCLFQP:
         qdd, u = x[:nv], x[nv:nv + nu]
         lam, delta = x[nv + nu:nv + nu + nh], float(x[-1])
         Vdot = LfV + float(LgV @ (out.Jdot_v + out.J @ qdd))
-        return QPResult(u, lam, qdd, delta, V, Vdot, bound, status, solve_time, out)
+        return QPResult(u, lam, qdd, delta, V, Vdot, bound, status, solve_time, out, J_h)

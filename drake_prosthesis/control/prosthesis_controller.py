@@ -16,7 +16,6 @@ that tick falls back to the PD law and is counted. Every torque is clipped
 to the motor limits.
 """
 
-from __future__ import annotations
 
 import dataclasses as dc
 
@@ -44,7 +43,7 @@ SWING_FORCES = ("exact", "estimate", "none")
 
 Diagnostics = namedview("Diagnostics", [
     "domain", "tau", "y", "y_dot", "y_desired", "V", "Vdot", "bound", "delta", "qp_status",
-    "qp_solve_us", "qp_solved", "qp_failed", "fallback", "u", "estimate_available"])
+    "qp_solve_us", "qp_solved", "qp_failed", "fallback", "u", "u_raw", "estimate_available"])
 
 
 @dc.dataclass
@@ -62,6 +61,8 @@ class ProsthesisControlConfig:
     clf_q_diag: list[float] = dc.field(default_factory=lambda: [1.0, 1.0])
     qp_sigma: float = 1e-7
     qp_rho: float = 1e4
+    #: OSQP's iteration cap; a solve that hits it is a failed tick (PD fallback).
+    qp_max_iter: int = 20000
     #: PD gains on the knee (Nm/rad, Nm s/rad): the stance baseline and fallback.
     pd_kp: float = 300.0
     pd_kd: float = 15.0
@@ -113,7 +114,7 @@ class ProsthesisController(LeafSystem):
         self.clf = RESCLF(len(self.joints), config.epsilon,
                           np.diag(np.repeat(q_diag, len(self.joints))))
         self.qp = IDCLFQP(subsystem, self.clf, self.u_max,
-                          QPWeights(config.qp_sigma, config.qp_rho))
+                          QPWeights(config.qp_sigma, config.qp_rho, config.qp_max_iter))
         nq, nv, nu = self.model.nq, self.model.nv, self.model.B.shape[1]
         self.nq, self.nv, self.nu = nq, nv, nu
         self.x_port = self.DeclareVectorInputPort("x_bar", nq + nv)
@@ -122,16 +123,18 @@ class ProsthesisController(LeafSystem):
         self.F_hat_port = self.DeclareVectorInputPort("F_hat", nv)
         self.F_f_port = self.DeclareVectorInputPort("F_f", 3)
         self._n_diag = len(Diagnostics._fields)
-        # Discrete state: [u_s | J̄_hᵀλ̄_h | diagnostics | previous domain].
+        # Discrete state: [u_s | J̄_hᵀλ̄_h | F used | diagnostics | previous domain].
         self._slices = {"u": slice(0, nu), "JtL": slice(nu, nu + nv),
-                        "diag": slice(nu + nv, nu + nv + self._n_diag)}
-        size = nu + nv + self._n_diag + 1
+                        "F": slice(nu + nv, nu + 2 * nv),
+                        "diag": slice(nu + 2 * nv, nu + 2 * nv + self._n_diag)}
+        size = nu + 2 * nv + self._n_diag + 1
         initial = np.zeros(size)
         initial[-1] = -1.0
         self._state = self.DeclareDiscreteState(initial)
         self.DeclarePeriodicDiscreteUpdateEvent(config.period_s, 0.0, self._update)
         self.DeclareVectorOutputPort("u_s", nu, self._out("u"), {self.xd_ticket()})
         self.DeclareVectorOutputPort("Jh_T_lambda", nv, self._out("JtL"), {self.xd_ticket()})
+        self.DeclareVectorOutputPort("F_used", nv, self._out("F"), {self.xd_ticket()})
         self.DeclareVectorOutputPort("diagnostics", self._n_diag, self._out("diag"),
                                      {self.xd_ticket()})
 
@@ -151,22 +154,28 @@ class ProsthesisController(LeafSystem):
         first_tick = domain != int(previous)
         d = Diagnostics(np.zeros(self._n_diag))
         d.domain = domain
-        JtL = np.zeros(self.nv)
+        self._force_used = np.zeros(self.nv)
         if domain == PS:
             u, JtL = self._stance(context, q, v, first_tick, d)
         else:
-            u = self._swing(context, q, v, d)
+            u, JtL = self._swing(context, q, v, d), np.zeros(self.nv)
+        d.u_raw = u[0]
+        if not np.all(np.isfinite(u)):
+            u, d.fallback = np.zeros(self.nu), 1.0
         u = np.clip(u, -self.u_max, self.u_max)
         d.u = u[0]
-        value = np.concatenate([u, JtL, d[:], [domain]])
+        value = np.concatenate([u, JtL, self._force_used, d[:], [domain]])
         discrete_state.get_mutable_vector(0).SetFromVector(value)
 
     def _force(self, context, q, v, which: str) -> np.ndarray:
         if which == "exact":
-            return self.sub.interaction_jacobian(q, v).T @ self.F_f_port.Eval(context)
-        if which == "estimate":
-            return self.F_hat_port.Eval(context)
-        return np.zeros(self.nv)
+            force = self.sub.interaction_jacobian(q, v).T @ self.F_f_port.Eval(context)
+        elif which == "estimate":
+            force = self.F_hat_port.Eval(context)
+        else:
+            force = np.zeros(self.nv)
+        self._force_used = force
+        return force
 
     def _pd_stance(self, q, v, d) -> np.ndarray:
         g = self.gait_ps
@@ -195,9 +204,7 @@ class ProsthesisController(LeafSystem):
             d.qp_failed, d.fallback = 1.0, 1.0
             return self._pd_stance(q, v, d), JtL
         d.qp_solved = 1.0
-        self.model.set_state(q, v)
-        J_h = np.vstack([self.model.point_jacobian(c.frame, c.axes) for c in self.qp.contacts])
-        return r.u, J_h.T @ r.lam
+        return r.u, r.J_h.T @ r.lam
 
     def _swing(self, context, q, v, d) -> np.ndarray:
         tau, tau_dot = self.phase_port.Eval(context)

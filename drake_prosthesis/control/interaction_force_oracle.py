@@ -1,0 +1,68 @@
+"""The exact interaction force of the paper's ID-CLF-QP+F_f (§IV "Simulation Results").
+
+"The ID-CLF-QP+F_f is implemented with the exact interaction force F_f
+calculated with eq. 3, since F_f ∈ λ_h, based on a feedback linearizing
+control law u": F_f is the interface multiplier of eq. 3 under the torque u
+that feedback-linearizes *all* outputs — the human's (left hip, left knee,
+right hip) and the prosthesis's (knee) — of the full-order model in the
+current domain. With it, the subsystem QP's torque is the one the full model
+would need, so the F_f it assumes is the F_f that torque produces.
+
+This is an oracle of the simulation (it reads the full state and the human's
+gains): only ``id-clf-qp-ff`` uses it, as in the paper.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from drake_prosthesis.constraints import stack
+from drake_prosthesis.control.res_clf import RESCLF
+from drake_prosthesis.gait.gait_file import Gait
+from drake_prosthesis.gait.outputs import output_terms
+from drake_prosthesis.hybrid_plant import DOMAINS, HumanProsthesisPlant
+
+
+class InteractionForceOracle(LeafSystem):
+    """Inputs ``x``, ``domain``; output ``F_f`` under the full-order FL torque."""
+
+    def __init__(self, plant: HumanProsthesisPlant, gait: Gait, human_kp: float,
+                 human_kd: float, clf: RESCLF):
+        super().__init__()
+        self.plant, self.model = plant, plant.model
+        self.gaits = {i: gait.domain(name) for i, name in enumerate(DOMAINS)}
+        self.human_gain = (human_kp, human_kd)
+        self.clf = clf
+        nq, nv = self.model.nq, self.model.nv
+        self.x_port = self.DeclareVectorInputPort("x", nq + nv)
+        self.domain_port = self.DeclareVectorInputPort("domain", 1)
+        self.DeclareVectorOutputPort("F_f", 3, self._calc)
+
+    def feedback_linearizing_torque(self, q, v, domain: int) -> tuple[np.ndarray, np.ndarray]:
+        """u of all actuators with ÿ = ν for every output; and F_f of eq. 3 under it."""
+        m, g = self.model, self.gaits[domain]
+        out = output_terms(m, q, v, g.outputs, g.alpha, g.stance_foot, g.theta_plus,
+                           g.theta_minus)
+        D, H, B = m.mass_matrix(), m.bias(), m.B
+        c = stack(m, self.plant.constraints(domain, (0.0, 0.0)), q, v)
+        n, k = m.nv, c.J.shape[0]
+        kkt_inv = np.linalg.inv(np.block([[D, -c.J.T], [c.J, np.zeros((k, k))]]))
+        M1, M2 = kkt_inv[:n, :n], kkt_inv[:n, n:]
+        nu = np.empty(len(g.outputs))
+        kp, kd = self.human_gain
+        for i, joint in enumerate(g.outputs):
+            if joint.startswith("prosthesis_"):
+                nu[i] = self.clf.nu_pd(out.y[i:i + 1], out.y_dot[i:i + 1])[0]
+            else:
+                nu[i] = -kp * out.y[i] - kd * out.y_dot[i]
+        drift = -M1 @ H - M2 @ c.Jdot_v
+        u = np.linalg.solve(out.J @ M1 @ B, nu - out.J @ drift - out.Jdot_v)
+        lam = kkt_inv[n:, :n] @ (B @ u - H) - kkt_inv[n:, n:] @ c.Jdot_v
+        return u, lam[c.rows["F_f"]]
+
+    def _calc(self, context, output: BasicVector) -> None:
+        x = self.x_port.Eval(context)
+        domain = int(round(self.domain_port.Eval(context)[0]))
+        output.SetFromVector(self.feedback_linearizing_torque(
+            x[:self.model.nq], x[self.model.nq:], domain)[1])

@@ -1,0 +1,226 @@
+"""The prosthesis's sensors as its hardware has them (paper §V, AMPRO3), sampled.
+
+A drop-in replacement for ``IdealSensors``: the same ports, but x̄ is what
+the prosthesis measures, at the controller's rate (paper §V: a 200 Hz
+BeagleBone Black reading the ELMO motion controllers):
+
+* **Encoders** on the motor side, quantized through the gear ratios
+  (``encoder``), with optional Gaussian noise (rad at the joint) added
+  before quantization, so a reading is always a whole number of counts.
+* **Joint velocity**: the difference of this tick's and last tick's
+  readings over T, or that difference through a first-order low-pass
+  (``velocity = "filtered"``, a motion controller's estimate):
+  v_k = v_{k−1} + a (Δθ_k / T − v_{k−1}), a = 1 − exp(−2π f_c T). On the
+  first tick there is no last reading; it is taken as the reading of the
+  joint one period earlier along its current velocity, θ − T θ̇ (the
+  motion controller has been running before the controller starts), so the
+  first difference is the quantized joint velocity.
+* **IMU** on the socket: its pitch about world +y and its rate (a gyro),
+  each with optional Gaussian noise. The paper's simulation is on point
+  feet, where the knee alone does not fix the base pitch.
+* **Foot switch**: the plant's domain sampled at the ticks and reported
+  ``foot_switch_delay_s`` later, rounded up to whole ticks.
+* **Base state** by kinematics (``base_kinematics``): in the sensed ps
+  domain the prosthesis sole at the origin, x̄_B from forward kinematics and
+  J_sole q̄̇ = 0; in pns x, z held at the last stance estimate, their rates
+  zero, pitch and rate from the IMU.
+* **Swing phase** (τ, τ̇ of the pns domain): its reference is the human's
+  stance foot, which no prosthesis sensor sees. As in the paper (§IV: "The
+  swing domain requires an IMU ... This remains for future work") it is
+  read off the plant's full state, sampled at the ticks: the one signal
+  here that is not the prosthesis's own. In ps the controller computes its
+  stance phase from this system's estimated x̄.
+
+Timing (the force estimator's pattern): the outputs are a sample-and-hold.
+Between ticks they hold the last tick's measurement; at a tick t_k, before
+this system's own update, they are the measurement of the inputs at t_k,
+so a consumer's periodic update at t_k (controller, estimator) sees this
+tick's measurement, not last tick's, with no delay; the update then stores
+it. Noise draws of tick k depend only on (seed, k), so two simulations
+with the same seed give identical outputs, whatever evaluates what when.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+
+from drake_prosthesis.errors import UserError
+from drake_prosthesis.gait.gait_file import Gait
+from drake_prosthesis.gait.phase_variable import phase
+from drake_prosthesis.hardware.base_kinematics import (
+    base_xz,
+    flat_foot_pitch,
+    stance_base_state,
+    swing_base_state,
+)
+from drake_prosthesis.hardware.encoder import encoder_counts, joint_angle, joint_resolution
+from drake_prosthesis.hardware.hardware_config import HardwareConfig
+from drake_prosthesis.hybrid_plant import PS
+from drake_prosthesis.params import ProsthesisParams
+from drake_prosthesis.planar_model import PlanarModel
+from drake_prosthesis.subsystem import PROSTHESIS_JOINTS, SOCKET_FRAME
+
+#: Fraction of a period within which a time counts as the next tick.
+_TICK_TOLERANCE = 1e-6
+
+
+def joint_reductions(params: ProsthesisParams) -> dict[str, float]:
+    """Gear reduction of each prosthesis joint (paper §V: 120 knee, 175 ankle)."""
+    return {"prosthesis_knee": params.knee_reduction, "prosthesis_ankle": params.ankle_reduction}
+
+
+@dc.dataclass(frozen=True)
+class Sample:
+    """One tick's measurement, and what the next tick needs from it."""
+
+    t: float
+    #: Encoder readings (counts) and the reported joint velocities (rad/s).
+    counts: np.ndarray
+    joint_velocity: np.ndarray
+    #: Plant-domain samples of the last ticks, oldest first (the foot switch's line).
+    switch: tuple[int, ...]
+    #: Base x, z of the last stance estimate (held in swing).
+    held_base_xz: np.ndarray
+    x_bar: np.ndarray
+    domain: int
+    swing_phase: np.ndarray
+
+
+class HardwareSensors(LeafSystem):
+    """Inputs ``x`` (plant state), ``domain``; outputs ``x_bar``, ``domain``, ``swing_phase``.
+
+    Periodic at ``config.rate_hz``; the outputs are held between ticks (see
+    the module docstring for what each is and when it is sampled).
+    """
+
+    def __init__(self, full: PlanarModel, sub: PlanarModel, gait: Gait, config: HardwareConfig,
+                 params: ProsthesisParams):
+        super().__init__()
+        config.validate("hardware.")
+        if config.base_pitch_from == "flat-foot" and not sub.has_joint("prosthesis_ankle"):
+            raise UserError("hardware.base_pitch_from 'flat-foot' needs an ankle joint; this "
+                            "prosthesis model has none (use 'imu')")
+        self.full, self.sub, self.config = full, sub, config
+        self.pns = gait.domain("pns")
+        self.period = config.period_s
+        self.joints = [j for j in PROSTHESIS_JOINTS if sub.has_joint(j)]
+        self._q_idx = [full.q_index(j) for j in self.joints]
+        self._v_idx = [full.v_index(j) for j in self.joints]
+        reductions = joint_reductions(params)
+        self.reductions = np.array([reductions[j] for j in self.joints])
+        self.resolution = np.array([joint_resolution(config.encoder_counts_per_rev, r)
+                                    for r in self.reductions])
+        self._alpha = 1.0 - np.exp(-2.0 * np.pi * config.velocity_cutoff_hz * self.period)
+        self._stds = np.concatenate([np.full(len(self.joints), config.encoder_noise_rad),
+                                     [config.imu_pitch_noise_rad, config.imu_rate_noise_rad_s]])
+
+        self.x_port = self.DeclareVectorInputPort("x", full.nq + full.nv)
+        self.domain_port = self.DeclareVectorInputPort("domain", 1)
+        self._memory = self.DeclareAbstractState(AbstractValue.Make(_NoSample()))
+        self._sample = self.DeclareCacheEntry(
+            "this tick's measurement (or the held one)",
+            ValueProducer(allocate=lambda: AbstractValue.Make(_NoSample()),
+                          calc=self._calc_sample))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(self.period, 0.0, self._update)
+        self.DeclareVectorOutputPort("x_bar", sub.nq + sub.nv, self._x_bar)
+        self.DeclareVectorOutputPort("domain", 1, self._domain)
+        self.DeclareVectorOutputPort("swing_phase", 2, self._phase)
+
+    # --- the sample-and-hold ---------------------------------------------------
+    def sample(self, context) -> Sample:
+        """The measurement the outputs show at this context's time."""
+        return self._sample.Eval(context)
+
+    def _last(self, context) -> Sample | None:
+        last = context.get_abstract_state(int(self._memory)).get_value()
+        return None if isinstance(last, _NoSample) else last
+
+    def _calc_sample(self, context, value: AbstractValue) -> None:
+        last = self._last(context)
+        t = context.get_time()
+        if last is not None and t < last.t + self.period * (1.0 - _TICK_TOLERANCE):
+            value.set_value(last)  # this tick's sample is stored, or between ticks: hold
+        else:
+            value.set_value(self.measure(context, last))
+
+    def _update(self, context, state) -> None:
+        state.get_mutable_abstract_state(int(self._memory)).set_value(self.sample(context))
+
+    def _x_bar(self, context, output: BasicVector) -> None:
+        output.SetFromVector(self.sample(context).x_bar)
+
+    def _domain(self, context, output: BasicVector) -> None:
+        output.SetAtIndex(0, float(self.sample(context).domain))
+
+    def _phase(self, context, output: BasicVector) -> None:
+        output.SetFromVector(self.sample(context).swing_phase)
+
+    # --- one tick's measurement ------------------------------------------------
+    def noise(self, tick: int) -> np.ndarray:
+        """Tick ``tick``'s draws: encoder angles (per joint), IMU pitch, IMU rate."""
+        if not np.any(self._stds):
+            return np.zeros(len(self._stds))
+        rng = np.random.default_rng((self.config.seed, tick))
+        return rng.standard_normal(len(self._stds)) * self._stds
+
+    def measure(self, context, last: Sample | None) -> Sample:
+        """The sensors read at the context's time, given last tick's sample."""
+        cfg, nj = self.config, len(self.joints)
+        t = context.get_time()
+        x = self.x_port.Eval(context)
+        q, v = x[:self.full.nq], x[self.full.nq:]
+        noise = self.noise(round(t * cfg.rate_hz))
+
+        # Encoders and the joint velocity.
+        q_j, v_j = q[self._q_idx], v[self._v_idx]
+        counts = encoder_counts(q_j + noise[:nj], cfg.encoder_counts_per_rev, self.reductions)
+        if last is None:
+            previous = encoder_counts(q_j - self.period * v_j + noise[:nj],
+                                      cfg.encoder_counts_per_rev, self.reductions)
+        else:
+            previous = last.counts
+        difference = (counts - previous) * self.resolution / self.period
+        if cfg.velocity == "filtered" and last is not None:
+            joint_v = last.joint_velocity + self._alpha * (difference - last.joint_velocity)
+        else:
+            joint_v = difference
+        angles = joint_angle(counts, cfg.encoder_counts_per_rev, self.reductions)
+
+        # Foot switch: the oldest of the last (delay + 1) samples.
+        plant_domain = int(round(self.domain_port.Eval(context)[0]))
+        history = last.switch if last is not None else ()
+        switch = (*history, plant_domain)[-(cfg.foot_switch_delay_ticks + 1):]
+        domain = switch[0]
+
+        # IMU on the socket, and the swing phase from the full state (see above).
+        self.full.set_state(q, v)
+        pitch = self.full.frame_pitch(SOCKET_FRAME) + noise[nj]
+        pitch_rate = float(self.full.frame_twist_jacobian(SOCKET_FRAME)[2] @ v) + noise[nj + 1]
+        p = phase(self.full, self.pns.stance_foot, self.pns.theta_plus, self.pns.theta_minus, v)
+
+        # Base state by kinematics.
+        if domain == PS:
+            if cfg.base_pitch_from == "flat-foot":
+                pitch_b, rate_b = flat_foot_pitch(self.sub, self.joints, angles, joint_v)
+            else:
+                pitch_b, rate_b = pitch, pitch_rate
+            s = stance_base_state(self.sub, self.joints, angles, joint_v, pitch_b, rate_b)
+            held = base_xz(self.sub, s)
+        else:
+            if last is None:  # no stance estimate yet: the sole-at-origin frame stands in
+                held = base_xz(self.sub, stance_base_state(self.sub, self.joints, angles,
+                                                           joint_v, pitch, pitch_rate))
+            else:
+                held = last.held_base_xz
+            s = swing_base_state(self.sub, self.joints, angles, joint_v, pitch, pitch_rate, held)
+        return Sample(t=t, counts=counts, joint_velocity=joint_v, switch=switch,
+                      held_base_xz=held, x_bar=np.concatenate([s.q, s.v]), domain=domain,
+                      swing_phase=np.array([p.tau, p.tau_dot]))
+
+
+class _NoSample:
+    """The memory before the first tick."""

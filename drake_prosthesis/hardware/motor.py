@@ -1,0 +1,100 @@
+"""The motor drive between the controller's command and the joint (paper §V, AMPRO3).
+
+Each AMPRO3 joint has a MOOG BN23 motor of about 1 Nm peak torque behind a
+reduction of 120 (knee) or 175 (ankle); the BeagleBone Black sends a torque
+command to the ELMO motion controllers at 200 Hz. The drive here:
+
+* saturates each joint torque at motor peak × reduction
+  (``ProsthesisParams.knee_torque_limit``, ``ankle_torque_limit``);
+* optionally delays the command by one controller tick
+  (``HardwareConfig.latency_ticks = 1``): a command computed at t_k acts
+  on [t_{k+1}, t_{k+2}), held in between (the ZOH);
+* counts, per actuator, the ticks on which the applied torque is at its
+  limit (a command at or beyond the peak: the prosthesis controller clips to
+  the same limits, so its saturated commands arrive exactly at the limit).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from drake_prosthesis.hardware.hardware_config import HardwareConfig
+from drake_prosthesis.params import ProsthesisParams
+from drake_prosthesis.planar_model import PlanarModel
+
+#: A command within this fraction of the limit counts as saturated.
+_AT_LIMIT = 1e-9
+
+
+def motor_torque_limits(params: ProsthesisParams, actuators: list[str]) -> np.ndarray:
+    """u_max per prosthesis actuator: motor peak torque × reduction (§V)."""
+    limits = {"prosthesis_knee": params.knee_torque_limit,
+              "prosthesis_ankle": params.ankle_torque_limit}
+    return np.array([limits[a] for a in actuators])
+
+
+class MotorDrive(LeafSystem):
+    """Input ``u_command`` (the controller's u_s); outputs ``u_s`` and ``saturated``.
+
+    ``u_s`` is the torque at the joints: the saturated command, now
+    (``latency_ticks = 0``, a feedthrough) or one tick later
+    (``latency_ticks = 1``, a discrete delay at ``rate_hz`` sampling the
+    command at each tick). ``saturated`` counts, per actuator, the ticks on
+    which the applied torque was at the limit, the current tick included.
+    """
+
+    def __init__(self, sub: PlanarModel, params: ProsthesisParams, config: HardwareConfig):
+        super().__init__()
+        config.validate("hardware.")
+        self.actuators = sub.actuator_names()
+        self.u_max = motor_torque_limits(params, self.actuators)
+        self.latency = config.latency_ticks
+        n = len(self.actuators)
+        self.n = n
+        self.command_port = self.DeclareVectorInputPort("u_command", n)
+        # Discrete state: [applied torque (latency 1) | saturated-tick counts | started].
+        self._state = self.DeclareDiscreteState(np.zeros(2 * n + 1))
+        self.DeclarePeriodicDiscreteUpdateEvent(config.period_s, 0.0, self._update)
+        if self.latency == 0:
+            self.DeclareVectorOutputPort("u_s", n, self._u_now)
+            self.DeclareVectorOutputPort("saturated", n, self._count_now)
+        else:
+            self.DeclareVectorOutputPort("u_s", n, self._u_held, {self.xd_ticket()})
+            self.DeclareVectorOutputPort("saturated", n, self._count_held, {self.xd_ticket()})
+
+    def saturate(self, u: np.ndarray) -> np.ndarray:
+        return np.clip(u, -self.u_max, self.u_max)
+
+    def at_limit(self, u: np.ndarray) -> np.ndarray:
+        """1 where |u| reaches the motor's peak, else 0."""
+        return (np.abs(u) >= self.u_max * (1.0 - _AT_LIMIT)).astype(float)
+
+    def _xd(self, context) -> np.ndarray:
+        return context.get_discrete_state(int(self._state)).get_value()
+
+    def _update(self, context, discrete_state) -> None:
+        # The input at t_k, read before the controller's update at t_k takes
+        # effect: the command that acted on [t_{k−1}, t_k) (latency 0), or the
+        # one that acts on [t_k, t_{k+1}) (latency 1).
+        u = self.command_port.Eval(context)
+        xd = self._xd(context)
+        n = self.n
+        counts = xd[n:2 * n].copy()
+        if self.latency == 1 or xd[-1] > 0:
+            counts += self.at_limit(u)
+        discrete_state.get_mutable_vector(int(self._state)).SetFromVector(
+            np.concatenate([self.saturate(u), counts, [1.0]]))
+
+    def _u_now(self, context, output: BasicVector) -> None:
+        output.SetFromVector(self.saturate(self.command_port.Eval(context)))
+
+    def _count_now(self, context, output: BasicVector) -> None:
+        counts = self._xd(context)[self.n:2 * self.n]
+        output.SetFromVector(counts + self.at_limit(self.command_port.Eval(context)))
+
+    def _u_held(self, context, output: BasicVector) -> None:
+        output.SetFromVector(self._xd(context)[:self.n])
+
+    def _count_held(self, context, output: BasicVector) -> None:
+        output.SetFromVector(self._xd(context)[self.n:2 * self.n])

@@ -1,0 +1,174 @@
+"""The paper's figures from run logs (matplotlib, PNG and PDF).
+
+* Fig. 4a — prosthesis stance knee torque of the controller variants;
+* Fig. 4b — true against estimated joint-space force, J̄_hᵀλ̄_h + 𝓕;
+* Fig. 5 (top left) — knee tracking against the phase variable τ.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from drake_prosthesis.control.prosthesis_controller import Diagnostics  # noqa: E402
+
+LABELS = {"pd": "PD", "id-clf-qp": "ID-CLF-QP", "id-clf-qp-ff": "ID-CLF-QP+$F_f$",
+          "id-clf-qp-fest": r"ID-CLF-QP+$\mathcal{F}^{est}$"}
+COMPONENTS = ("$x_B$", "$z_B$", r"$\theta_B$", r"$\theta_{pk}$")
+
+
+def _field(logs, name: str) -> np.ndarray:
+    return logs["diagnostics"][:, Diagnostics._fields.index(name)]
+
+
+def stance_segments(logs) -> list[slice]:
+    """Contiguous runs of controller ticks in prosthesis stance."""
+    ps = np.round(_field(logs, "domain")) == 0
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], ps.astype(int), [0]])))
+    return [slice(a, b) for a, b in zip(edges[::2], edges[1::2], strict=True) if b - a > 5]
+
+
+def _pick_stance(logs, index: int = 2) -> slice | None:
+    segments = stance_segments(logs)
+    if not segments:
+        return None
+    return segments[min(index, len(segments) - 1)]
+
+
+def _save(fig, out_dir: Path, stem: str) -> list[Path]:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = [out_dir / f"{stem}.png", out_dir / f"{stem}.pdf"]
+    for p in paths:
+        fig.savefig(p, dpi=150, bbox_inches="tight")
+    plt.close(fig)
+    return paths
+
+
+def fig4a_stance_torque(results: dict, out_dir: Path) -> list[Path]:
+    fig, ax = plt.subplots(figsize=(5, 3.2))
+    for name, r in results.items():
+        seg = _pick_stance(r.logs)
+        if seg is None or name == "pd":
+            continue
+        ax.plot(_field(r.logs, "tau")[seg], r.logs["u_s"][seg, 0], label=LABELS.get(name, name))
+    ax.set_xlabel(r"phase variable $\tau$ (-)")
+    ax.set_ylabel("stance knee torque $u_s$ (Nm)")
+    ax.set_title("Fig. 4a: prosthesis stance knee torque")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    return _save(fig, out_dir, "fig4a_stance_knee_torque")
+
+
+def fig4b_force_estimate(result, out_dir: Path) -> list[Path]:
+    logs = result.logs
+    seg = _pick_stance(logs)
+    fig, axes = plt.subplots(len(COMPONENTS), 1, figsize=(5, 6), sharex=True)
+    if seg is not None:
+        t = logs["t_ticks"][seg] if "t_ticks" in logs else np.arange(seg.stop - seg.start)
+        true = logs["force_truth.joint_space_force"][seg]
+        est = logs["Jh_T_lambda"][seg] + logs["F_used"][seg]
+        for i, ax in enumerate(axes):
+            ax.plot(t, true[:, i], "k", label="true (full model)")
+            ax.plot(t, est[:, i], "--", color="tab:blue", label="estimated")
+            ax.set_ylabel(f"{COMPONENTS[i]}\n(N or Nm)")
+            ax.grid(alpha=0.3)
+    axes[0].set_title(r"Fig. 4b: $\bar J_h^T\bar\lambda_h + \mathcal{F}$, true vs estimated")
+    axes[0].legend(fontsize=8)
+    axes[-1].set_xlabel("time (s)")
+    return _save(fig, out_dir, "fig4b_force_estimate")
+
+
+def fig5_knee_tracking(results: dict, out_dir: Path) -> list[Path]:
+    fig, ax = plt.subplots(figsize=(5, 3.2))
+    desired_drawn = False
+    for name, r in results.items():
+        seg = _pick_stance(r.logs)
+        if seg is None:
+            continue
+        tau = _field(r.logs, "tau")[seg]
+        yd = _field(r.logs, "y_desired")[seg]
+        actual = yd + _field(r.logs, "y")[seg]
+        if not desired_drawn:
+            ax.plot(tau, np.degrees(yd), "k", lw=2, label="desired")
+            desired_drawn = True
+        ax.plot(tau, np.degrees(actual), label=LABELS.get(name, name))
+    ax.set_xlabel(r"phase variable $\tau$ (-)")
+    ax.set_ylabel("prosthesis knee angle (deg)")
+    ax.set_title("Fig. 5 (top left): stance knee tracking")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    return _save(fig, out_dir, "fig5_knee_tracking")
+
+
+def _shade_swing(ax, t: np.ndarray, domain: np.ndarray) -> None:
+    swing = (np.round(domain) == 1).astype(int)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], swing, [0]])))
+    for a, b in zip(edges[::2], edges[1::2], strict=True):
+        ax.axvspan(t[a], t[min(b, len(t) - 1)], color="0.9", lw=0)
+
+
+def fig5_hardware_tracking(results: dict, out_dir: Path, window_s: float = 3.0) -> list[Path]:
+    """Knee tracking against time per stance controller; pns shaded (Fig. 5, hardware)."""
+    names = [n for n in results if n != "id-clf-qp-ff"]
+    fig, axes = plt.subplots(len(names), 1, figsize=(6, 2.2 * len(names)), sharex=True,
+                             squeeze=False)
+    for ax, name in zip(axes[:, 0], names, strict=True):
+        logs = results[name].logs
+        t = logs["t_ticks"]
+        keep = t <= t[0] + window_s
+        yd = _field(logs, "y_desired")
+        _shade_swing(ax, t[keep], _field(logs, "domain")[keep])
+        ax.plot(t[keep], np.degrees(yd[keep]), "k", lw=1.5, label="desired")
+        ax.plot(t[keep], np.degrees((yd + _field(logs, "y"))[keep]), color="tab:blue",
+                label="actual")
+        ax.set_ylabel("knee (deg)")
+        ax.set_title(f"{LABELS.get(name, name)} in stance", fontsize=9)
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8, loc="upper right")
+    axes[-1, 0].set_xlabel("time (s)   (pns shaded)")
+    return _save(fig, out_dir, "fig5_hardware_knee_tracking")
+
+
+def fig6_clf(result, out_dir: Path, phases: int = 4) -> list[Path]:
+    """V̇ against its bound −(γ/ε)V over stance phases, knee torque below (Fig. 6)."""
+    logs = result.logs
+    segments = stance_segments(logs)[1:1 + phases]
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(6, 4.5), sharex=True)
+    t = logs["t_ticks"]
+    for i, seg in enumerate(segments):
+        solved = _field(logs, "qp_solved")[seg] > 0
+        ts = t[seg][solved]
+        top.plot(ts, _field(logs, "Vdot")[seg][solved], color="tab:blue",
+                 label=r"$\dot V$" if i == 0 else None)
+        top.plot(ts, _field(logs, "bound")[seg][solved], color="tab:red",
+                 label=r"$-rac{\gamma}{arepsilon}V$" if i == 0 else None)
+        bottom.plot(t[seg], logs["u_s"][seg, 0], color="tab:blue")
+    top.set_ylabel(r"$\dot V$ (1/s)")
+    top.set_title("Fig. 6: RES-CLF condition over stance phases")
+    top.legend(fontsize=8)
+    top.grid(alpha=0.3)
+    bottom.set_ylabel("knee torque $u_s$ (Nm)")
+    bottom.set_xlabel("time (s)")
+    bottom.grid(alpha=0.3)
+    return _save(fig, out_dir, "fig6_clf_condition")
+
+
+def comparison_figures(results: dict, out_dir: Path) -> list[Path]:
+    paths = fig4a_stance_torque(results, out_dir)
+    if "id-clf-qp-ff" in results and "id-clf-qp-fest" in results:
+        paths += fig4b_force_estimate(results["id-clf-qp-fest"], out_dir)
+    paths += fig5_knee_tracking(results, out_dir)
+    paths += fig5_hardware_tracking(results, out_dir)
+    if "id-clf-qp-fest" in results:
+        paths += fig6_clf(results["id-clf-qp-fest"], out_dir)
+    return paths
+
+
+def rms_deg(x: np.ndarray) -> float:
+    return math.degrees(float(np.sqrt(np.mean(np.square(x))))) if len(x) else math.nan

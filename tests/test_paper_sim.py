@@ -1,0 +1,86 @@
+"""The paper's simulation claims (§IV "Simulation Results") as measured numbers.
+
+One run per controller variant over 20 consecutive steps, shared by the
+tests (module fixture). The claims that hold in this reproduction are tests;
+the ID-CLF-QP+F_est claims do not hold at 1 kHz (see
+``test_fixed_force_model_overestimates_torque_authority``) and are reported
+as FAIL rows of the compare table instead.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from drake_prosthesis.cli import main
+from drake_prosthesis.compare import VARIANTS, paper_sim_claims, stance_torque_difference
+from drake_prosthesis.scenarios import load_scenario
+from drake_prosthesis.simulation import simulate
+
+STEPS = 20
+
+
+@pytest.fixture(scope="module")
+def runs():
+    return {name: simulate(load_scenario("paper-sim", controller=name, steps=STEPS))
+            for name in VARIANTS["paper-sim"]}
+
+
+def test_exact_force_controller_walks_20_steps(runs):
+    s = runs["id-clf-qp-ff"].summary
+    assert not s["fell"], s["fall_message"]
+    assert s["steps_completed"] >= STEPS
+
+
+def test_exact_force_tracks_practically_exactly(runs):
+    assert runs["id-clf-qp-ff"].summary["rms_stance_knee_deg"] <= 0.5
+
+
+def test_force_blind_qp_tracks_terribly(runs):
+    blind, ff = runs["id-clf-qp"].summary, runs["id-clf-qp-ff"].summary
+    assert blind["fell"] or blind["rms_stance_knee_deg"] >= 5 * ff["rms_stance_knee_deg"]
+
+
+def test_exact_force_clf_condition_no_qp_failures_no_torque_violations(runs):
+    s = runs["id-clf-qp-ff"].summary
+    assert s["clf_condition_met_fraction"] >= 0.95
+    assert s["qp_failures"] == 0
+    assert s["torque_limit_violations"] == 0
+
+
+def test_fixed_force_model_overestimates_torque_authority(runs):
+    """Why ID-CLF-QP+F_est lags at 1 kHz: with 𝓕 held fixed (eq. 9), the subsystem
+    model's ∂ÿ/∂u_s is that of the light prosthesis alone; in the closed loop the
+    human's reaction through F_f makes it hundreds of times smaller, so each tick
+    corrects only a small fraction of the acceleration error."""
+    from drake_prosthesis.analysis import torque_authority
+    ratio = torque_authority(load_scenario("paper-sim"), t=0.05)
+    assert ratio.model / ratio.closed_loop > 100
+
+
+def test_failed_qp_falls_back_to_pd_with_finite_limited_torque(tmp_path):
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("prosthesis: {qp_max_iter: 1}\nsteps: 1\n")
+    s = simulate(load_scenario("paper-sim", cfg, controller="id-clf-qp-ff"))
+    assert s.summary["qp_failures"] > 0
+    u = s.logs["u_s"][:, 0]
+    assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= 120.0 + 1e-9)
+
+
+def test_unknown_controller_lists_the_valid_ones(capsys):
+    assert main(["simulate", "--scenario", "paper-sim", "--controller", "lqr"]) == 2
+    err = capsys.readouterr().err
+    for name in VARIANTS["paper-sim"]:
+        assert name in err
+
+
+def test_summary_keys_are_stable(runs):
+    s = runs["id-clf-qp-fest"].summary
+    for key in ("steps_completed", "fell", "real_time_factor", "rms_stance_knee_deg",
+                "rms_tracking_deg", "torque_effort", "clf_condition_met_fraction",
+                "relaxation_max", "qp_solves", "qp_failures", "qp_solve_us_median",
+                "torque_limit_violations", "force_estimate_nrmse"):
+        assert key in s
+    assert not math.isnan(s["rms_tracking_deg"]["left_hip"])
