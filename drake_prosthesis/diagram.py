@@ -130,7 +130,7 @@ def add_controllers(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: 
     connect(controller.GetOutputPort("Jh_T_lambda"), estimator.GetInputPort("Jh_T_lambda"))
     # ID-CLF-QP+F_f: F_f of eq. 3 under the full-order feedback-linearizing torque.
     oracle = builder.AddNamedSystem("interaction_force_oracle", InteractionForceOracle(
-        plant, gait, config.human.kp, config.human.kd, controller.clf))
+        plant, gait, human, controller.clf))
     connect(plant.GetOutputPort("x"), oracle.GetInputPort("x"))
     connect(plant.GetOutputPort("domain"), oracle.GetInputPort("domain"))
     connect(oracle.GetOutputPort("F_f"), controller.GetInputPort("F_f"))

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from drake_prosthesis.cli import main
-from drake_prosthesis.compare import VARIANTS, paper_sim_claims, stance_torque_difference
+from drake_prosthesis.compare import VARIANTS
 from drake_prosthesis.scenarios import load_scenario
 from drake_prosthesis.simulation import simulate
 

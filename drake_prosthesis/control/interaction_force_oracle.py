@@ -14,10 +14,13 @@ gains): only ``id-clf-qp-ff`` uses it, as in the paper.
 
 from __future__ import annotations
 
+import dataclasses as dc
+
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from drake_prosthesis.constraints import stack
+from drake_prosthesis.control.human_controller import HumanController
 from drake_prosthesis.control.res_clf import RESCLF
 from drake_prosthesis.gait.gait_file import Gait
 from drake_prosthesis.gait.outputs import output_terms
@@ -27,12 +30,12 @@ from drake_prosthesis.hybrid_plant import DOMAINS, HumanProsthesisPlant
 class InteractionForceOracle(LeafSystem):
     """Inputs ``x``, ``domain``; output ``F_f`` under the full-order FL torque."""
 
-    def __init__(self, plant: HumanProsthesisPlant, gait: Gait, human_kp: float,
-                 human_kd: float, clf: RESCLF):
+    def __init__(self, plant: HumanProsthesisPlant, gait: Gait, human: HumanController,
+                 clf: RESCLF):
         super().__init__()
         self.plant, self.model = plant, plant.model
         self.gaits = {i: gait.domain(name) for i, name in enumerate(DOMAINS)}
-        self.human_gain = (human_kp, human_kd)
+        self.human = human
         self.clf = clf
         nq, nv = self.model.nq, self.model.nv
         self.x_port = self.DeclareVectorInputPort("x", nq + nv)
@@ -49,13 +52,12 @@ class InteractionForceOracle(LeafSystem):
         n, k = m.nv, c.J.shape[0]
         kkt_inv = np.linalg.inv(np.block([[D, -c.J.T], [c.J, np.zeros((k, k))]]))
         M1, M2 = kkt_inv[:n, :n], kkt_inv[:n, n:]
+        human = [i for i, j in enumerate(g.outputs) if not j.startswith("prosthesis_")]
+        prosthesis = [i for i, j in enumerate(g.outputs) if j.startswith("prosthesis_")]
         nu = np.empty(len(g.outputs))
-        kp, kd = self.human_gain
-        for i, joint in enumerate(g.outputs):
-            if joint.startswith("prosthesis_"):
-                nu[i] = self.clf.nu_pd(out.y[i:i + 1], out.y_dot[i:i + 1])[0]
-            else:
-                nu[i] = -kp * out.y[i] - kd * out.y_dot[i]
+        nu[prosthesis] = self.clf.nu_pd(out.y[prosthesis], out.y_dot[prosthesis])
+        human_out = dc.replace(out, y=out.y[human], y_dot=out.y_dot[human])
+        nu[human] = self.human.output_acceleration(human_out, domain)
         drift = -M1 @ H - M2 @ c.Jdot_v
         u = np.linalg.solve(out.J @ M1 @ B, nu - out.J @ drift - out.Jdot_v)
         lam = kkt_inv[n:, :n] @ (B @ u - H) - kkt_inv[n:, n:] @ c.Jdot_v

@@ -57,7 +57,7 @@ class ProsthesisControlConfig:
     swing_force: str = "exact"
     rate_hz: float = 1000.0
     #: RES-CLF: ε and the diagonal of Q (for ξ = (y, ẏ)).
-    epsilon: float = 0.1
+    epsilon: float = 0.05
     clf_q_diag: list[float] = dc.field(default_factory=lambda: [1.0, 1.0])
     qp_sigma: float = 1e-7
     qp_rho: float = 1e4

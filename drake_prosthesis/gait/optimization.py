@@ -25,13 +25,15 @@ impact maps ps → pns and pns → ps (the second closes the periodic orbit):
   phase variable increasing, the torso pitch in a band around the data's
   trunk lean, step length and speed near the data's;
 * **human-likeness**: joint speeds at most 1.25× the data's fastest joint,
-  knees hyperextended by at most 2°, normal force at most twice body weight.
-  Without them the optimum "snaps" the stance knee at up to 18 rad/s just
-  before each impact to buy data tracking after it (the point-foot model has
-  no double support to do that work);
+  knees hyperextended by at most 2°, normal force at most twice body weight,
+  and 20 % of every torque limit left to the controllers' feedback. Without
+  them the optimum "snaps" the stance knee at up to 18 rad/s just before each
+  impact to buy data tracking after it (the point-foot model has no double
+  support to do that work);
 * **cost**: squared distance of the four joint outputs from the human data at
   the knots (time normalised per domain, the left leg half a cycle later),
-  plus a small effort term.
+  plus a small effort term and a small curvature term ∫ B''(τ)² dτ that keeps
+  the Bézier outputs free of sharp bumps at the impacts.
 
 SNOPT (or IPOPT) from the drake wheel solves it from a data-based initial
 guess (the data's angles posed on the pinned models, velocities and torques
@@ -88,7 +90,7 @@ class GaitOptions:
     knots: int = 13
     #: The gait may use this fraction of each actuator's torque limit (the rest
     #: is the controllers' headroom for feedback).
-    torque_limit_fraction: float = 1.0
+    torque_limit_fraction: float = 0.8
     bezier_degree: int = 8
     friction_coefficient: float = 0.6
     #: Smallest normal force at a knot, as a fraction of body weight.
@@ -112,13 +114,8 @@ class GaitOptions:
     #: Smallest θ̇ of the phase variable at a knot (rad/s).
     min_phase_rate: float = 0.1
     effort_weight: float = 3e-7
-    #: Weight of the squared torque change between knots (smooth torques).
-    effort_rate_weight: float = 0.0
-    #: Weight of the Bézier curves' distance from the data over τ (taking τ as
-    #: the domain's normalized time), which keeps them data-like between knots.
-    bezier_fit_weight: float = 0.0
     #: Weight of ∫ B''(τ)² dτ of each output's Bézier curve (smooth outputs).
-    bezier_smoothness_weight: float = 0.0
+    bezier_smoothness_weight: float = 1e-5
     #: Stride time when the data has none (a joint-angle CSV without metadata).
     default_stride_time_s: float = 1.0
     solver: str = "snopt"
@@ -517,14 +514,6 @@ class GaitProblem:
                                             d.q(k)[d.out_q])
             self.prog.AddQuadraticErrorCost(o.effort_weight * w * np.eye(len(OUTPUTS)),
                                             np.zeros(len(OUTPUTS)), d.u(k))
-        if o.bezier_fit_weight > 0.0:
-            grid = np.linspace(0.0, 1.0, 51)
-            A = np.array([_bernstein(o.bezier_degree, g) for g in grid])
-            fit = human_targets(self.human, d.spec, grid)
-            wb = o.bezier_fit_weight / len(grid)
-            for j in range(len(OUTPUTS)):
-                self.prog.AddQuadraticCost(2 * wb * A.T @ A, -2 * wb * A.T @ fit[:, j],
-                                           d.alpha[j], is_convex=True)
         if o.bezier_smoothness_weight > 0.0:
             grid = np.linspace(0.0, 1.0, 101)
             A2 = np.array([_bernstein_derivatives(o.bezier_degree, g)[2] for g in grid])
@@ -532,13 +521,6 @@ class GaitProblem:
             for j in range(len(OUTPUTS)):
                 self.prog.AddQuadraticCost(H, np.zeros(o.bezier_degree + 1), d.alpha[j],
                                            is_convex=True)
-        if o.effort_rate_weight > 0.0:
-            nu = len(OUTPUTS)
-            D = np.hstack([-np.eye(nu), np.eye(nu)])
-            Q = o.effort_rate_weight * w * D.T @ D
-            for k in range(d.n - 1):
-                self.prog.AddQuadraticCost(Q, np.zeros(2 * nu),
-                                           np.concatenate([d.u(k), d.u(k + 1)]), is_convex=True)
 
     # --- impacts --------------------------------------------------------------
     def position_map(self, a: _Domain, b: _Domain) -> np.ndarray:

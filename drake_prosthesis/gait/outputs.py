@@ -30,6 +30,7 @@ class OutputTerms:
     Jdot_v: np.ndarray
     y_desired: np.ndarray
     tau: float
+    tau_dot: float = 0.0
 
 
 def output_terms(model: PlanarModel, q: np.ndarray, v: np.ndarray, joints: list[str],
@@ -50,4 +51,4 @@ def output_terms(model: PlanarModel, q: np.ndarray, v: np.ndarray, joints: list[
     y = ya - yd
     y_dot = J @ v
     Jdot_v = -ddyd * ph.tau_dot**2 - dyd * ph.Jdot_v
-    return OutputTerms(y, y_dot, J, Jdot_v, yd, ph.tau)
+    return OutputTerms(y, y_dot, J, Jdot_v, yd, ph.tau, ph.tau_dot)
