@@ -92,7 +92,7 @@ def paper_hardware_claims(results: dict[str, SimulationResult], steps: int) -> l
     for other in ("pd", "id-clf-qp"):
         ratio = s[other]["rms_stance_knee_deg"] / rms if rms > 0 else math.inf
         claims.append(Claim(f"id-clf-qp-fest tracks better than {other} (rms ratio)", ratio,
-                            s[other]["fell"] or ratio > 1.0))
+                            ratio > 1.0))
     recovery = fest.get("stance_recovery_fraction_max")
     claims += [
         Claim("id-clf-qp-fest knee error < 1 deg within this fraction of every stance",

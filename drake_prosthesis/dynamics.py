@@ -72,3 +72,33 @@ def constraint_force_eq3(terms: DynamicsTerms, c: StackedConstraints, u: np.ndar
     Dinv_JT = np.linalg.solve(terms.D, c.J.T)
     Dinv_rhs = np.linalg.solve(terms.D, terms.H - terms.B @ u)
     return np.linalg.solve(c.J @ Dinv_JT, c.J @ Dinv_rhs - c.Jdot_v)
+
+
+@dc.dataclass
+class AffineResponse:
+    """q̈ = A u + a and λ_h = L u + l under the constraints (eq. 1-3): what
+    feedback linearization through the constrained dynamics needs."""
+
+    A: np.ndarray
+    a: np.ndarray
+    L: np.ndarray
+    l: np.ndarray
+    constraints: StackedConstraints
+
+
+def affine_in_torque(model: PlanarModel, constraints: list[HolonomicConstraint],
+                     q: np.ndarray, v: np.ndarray) -> AffineResponse:
+    """The constrained accelerations and multipliers as affine functions of u."""
+    terms = dynamics_terms(model, q, v)
+    c = stack(model, constraints, q, v)
+    n, m = model.nv, c.J.shape[0]
+    kkt = np.zeros((n + m, n + m))
+    kkt[:n, :n] = terms.D
+    kkt[:n, n:] = -c.J.T
+    kkt[n:, :n] = c.J
+    rhs = np.zeros((n + m, terms.B.shape[1] + 1))
+    rhs[:n, :-1] = terms.B
+    rhs[:n, -1] = -terms.H
+    rhs[n:, -1] = -c.Jdot_v
+    sol = np.linalg.solve(kkt, rhs)
+    return AffineResponse(sol[:n, :-1], sol[:n, -1], sol[n:, :-1], sol[n:, -1], c)

@@ -87,3 +87,29 @@ def test_qp_respects_torque_limits_with_relaxation(sub_sim):
     assert abs(r.u[0]) <= 5.0 + 1e-6
     assert r.delta > 0  # the CLF condition needed the relaxation
     assert r.Vdot <= r.bound + r.delta + 1e-5
+
+
+def test_human_feedback_linearization_gives_the_commanded_output_acceleration(full_sim):
+    """Under u_r of the human controller (and any u_s), ÿ_human = −K_p y − K_d ẏ."""
+    from drake_prosthesis.control.human_controller import HumanControlConfig, HumanController
+    from drake_prosthesis.dynamics import solve_constrained
+    from drake_prosthesis.gait.gait_file import load_gait
+    from drake_prosthesis.hybrid_plant import PS, HumanProsthesisPlant
+
+    plant = HumanProsthesisPlant(full_sim)
+    gait = load_gait()
+    human = HumanController(plant, gait, HumanControlConfig())
+    g = gait.domain("ps").human_part()
+    for seed in range(3):
+        q, v = random_state(full_sim, seed)
+        u_s = np.array([17.0])
+        u_r, y = human.torque(q, v, u_s, PS)
+        u = np.zeros(4)
+        u[plant._u_r_idx], u[plant._u_s_idx] = u_r, u_s
+        full_sim.set_state(q, v)
+        anchor = full_sim.point_position("prosthesis_sole")
+        sol = solve_constrained(full_sim, plant.constraints(PS, anchor), q, v, u)
+        out = output_terms(full_sim, q, v, g.outputs, g.alpha, g.stance_foot, g.theta_plus,
+                           g.theta_minus)
+        nu = -400.0 * out.y - 40.0 * out.y_dot
+        assert np.allclose(out.J @ sol.vdot + out.Jdot_v, nu, atol=1e-6)

@@ -152,3 +152,15 @@ def test_impact_map_stops_the_foot_conserves_momentum_and_loses_energy(full_sim,
     assert np.abs(full_sim.point_velocity(foot)).max() < 1e-10
     assert full_sim.spatial_momentum_about(anchor)[0] == pytest.approx(L_before, abs=1e-9)
     assert full_sim.kinetic_energy() <= ke_before + 1e-12
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_affine_response_matches_the_constrained_solution(full_sim, seed):
+    from drake_prosthesis.dynamics import affine_in_torque
+    q, v = random_state(full_sim, seed)
+    u = np.random.default_rng(seed).normal(scale=30, size=full_sim.B.shape[1])
+    cons = _stance(full_sim, q, v)
+    sol = solve_constrained(full_sim, cons, q, v, u)
+    r = affine_in_torque(full_sim, cons, q, v)
+    assert np.allclose(r.A @ u + r.a, sol.vdot, atol=1e-9)
+    assert np.allclose(r.L @ u + r.l, sol.lam, atol=1e-7)

@@ -19,7 +19,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from drake_prosthesis.constraints import stack
+from drake_prosthesis.dynamics import affine_in_torque
 from drake_prosthesis.gait.gait_file import Gait
 from drake_prosthesis.gait.outputs import output_terms
 from drake_prosthesis.hybrid_plant import DOMAINS, HumanProsthesisPlant
@@ -102,16 +102,9 @@ class HumanController(LeafSystem):
         m, g = self.model, self.gaits[domain]
         out = output_terms(m, q, v, g.outputs, g.alpha, g.stance_foot, g.theta_plus,
                            g.theta_minus)
-        D, H, B = m.mass_matrix(), m.bias(), m.B
-        c = stack(m, self.plant.constraints(domain, (0.0, 0.0)), q, v)
-        n, k = m.nv, c.J.shape[0]
-        kkt = np.block([[D, -c.J.T], [c.J, np.zeros((k, k))]])
-        rhs_cols = np.hstack([B[:, self._r], (B[:, self._s] @ u_s - H)[:, None]])
-        sol = np.linalg.solve(kkt, np.vstack([
-            np.hstack([rhs_cols, np.zeros((n, 1))]),
-            np.hstack([np.zeros((k, len(self._r) + 1)), -c.Jdot_v[:, None]])]))
-        qdd_per_u_r = sol[:n, :len(self._r)]
-        qdd_drift = sol[:n, -2] + sol[:n, -1]
+        r = affine_in_torque(m, self.plant.constraints(domain, (0.0, 0.0)), q, v)
+        qdd_per_u_r = r.A[:, self._r]
+        qdd_drift = r.A[:, self._s] @ u_s + r.a
         nu = self.output_acceleration(out, domain)
         A = out.J @ qdd_per_u_r
         return np.linalg.solve(A, nu - out.J @ qdd_drift - out.Jdot_v), out.y

@@ -19,9 +19,9 @@ import dataclasses as dc
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from drake_prosthesis.constraints import stack
 from drake_prosthesis.control.human_controller import HumanController
 from drake_prosthesis.control.res_clf import RESCLF
+from drake_prosthesis.dynamics import affine_in_torque
 from drake_prosthesis.gait.gait_file import Gait
 from drake_prosthesis.gait.outputs import output_terms
 from drake_prosthesis.hybrid_plant import DOMAINS, HumanProsthesisPlant
@@ -47,21 +47,16 @@ class InteractionForceOracle(LeafSystem):
         m, g = self.model, self.gaits[domain]
         out = output_terms(m, q, v, g.outputs, g.alpha, g.stance_foot, g.theta_plus,
                            g.theta_minus)
-        D, H, B = m.mass_matrix(), m.bias(), m.B
-        c = stack(m, self.plant.constraints(domain, (0.0, 0.0)), q, v)
-        n, k = m.nv, c.J.shape[0]
-        kkt_inv = np.linalg.inv(np.block([[D, -c.J.T], [c.J, np.zeros((k, k))]]))
-        M1, M2 = kkt_inv[:n, :n], kkt_inv[:n, n:]
+        r = affine_in_torque(m, self.plant.constraints(domain, (0.0, 0.0)), q, v)
         human = [i for i, j in enumerate(g.outputs) if not j.startswith("prosthesis_")]
         prosthesis = [i for i, j in enumerate(g.outputs) if j.startswith("prosthesis_")]
         nu = np.empty(len(g.outputs))
         nu[prosthesis] = self.clf.nu_pd(out.y[prosthesis], out.y_dot[prosthesis])
         human_out = dc.replace(out, y=out.y[human], y_dot=out.y_dot[human])
         nu[human] = self.human.output_acceleration(human_out, domain)
-        drift = -M1 @ H - M2 @ c.Jdot_v
-        u = np.linalg.solve(out.J @ M1 @ B, nu - out.J @ drift - out.Jdot_v)
-        lam = kkt_inv[n:, :n] @ (B @ u - H) - kkt_inv[n:, n:] @ c.Jdot_v
-        return u, lam[c.rows["F_f"]]
+        u = np.linalg.solve(out.J @ r.A, nu - out.J @ r.a - out.Jdot_v)
+        lam = r.L @ u + r.l
+        return u, lam[r.constraints.rows["F_f"]]
 
     def _calc(self, context, output: BasicVector) -> None:
         x = self.x_port.Eval(context)
