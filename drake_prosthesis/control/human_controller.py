@@ -34,13 +34,6 @@ class HumanControlConfig:
     #: Update rate (Hz) of the human's torque, held between updates; 0 makes the
     #: controller continuous (recomputed at every integrator stage: exact, slower).
     rate_hz: float = 1000.0
-    #: The human stabilizes its own gait (paper §II "Main Theoretic Idea"): after
-    #: each step it leans the torso (stance hip) forward by this many rad per unit
-    #: of relative step-duration excess of its last step in the same domain (a slow
-    #: step is followed by a forward lean), blended in over the step. 0 = off.
-    speed_gain: float = 0.0
-    #: Bound on that lean (rad).
-    speed_lean_max: float = 0.15
 
     def validate(self, path: str) -> None:
         from drake_prosthesis.errors import UserError
@@ -60,11 +53,7 @@ class HumanController(LeafSystem):
         super().__init__()
         self.plant, self.model, self.config = plant, plant.model, config
         self.gaits = {i: gait.domain(name).human_part() for i, name in enumerate(DOMAINS)}
-        # The stance hip of each domain: the prosthesis side's in ps, the left in pns.
-        self._stance_hip = {i: g.outputs.index("right_hip" if i == 0 else "left_hip")
-                            for i, g in self.gaits.items()}
-        self._nominal_rate = {i: 1.0 / gait.domain(name).duration_s
-                              for i, name in enumerate(DOMAINS)}
+
         names = self.model.actuator_names()
         self._r = [names.index(n) for n in plant.human_actuators]
         self._s = [names.index(n) for n in plant.prosthesis_actuators]
@@ -72,16 +61,13 @@ class HumanController(LeafSystem):
         self.u_s_port = self.DeclareVectorInputPort("u_s", len(self._s))
         self.domain_port = self.DeclareVectorInputPort("domain", 1)
         n_r, n_out = len(self._r), len(self.gaits[0].outputs)
-        self._n_law = n_r + n_out
         if config.rate_hz > 0:
-            # Held: state [u_r | y | domain, domain start time, lean], updated periodically.
-            initial = np.zeros(n_r + n_out + 3)
-            initial[-3] = -1.0
-            self._held = self.DeclareDiscreteState(initial)
+            # Held: state [u_r | y], updated periodically.
+            self._held = self.DeclareDiscreteState(n_r + n_out)
             self.DeclarePeriodicDiscreteUpdateEvent(1.0 / config.rate_hz, 0.0, self._update)
             self.DeclareInitializationDiscreteUpdateEvent(self._update)
             def law(c):
-                return np.split(c.get_discrete_state(0).get_value()[:self._n_law], [n_r])
+                return np.split(c.get_discrete_state(0).get_value(), [n_r])
             prerequisites = {self.xd_ticket()}
         else:
             cache = self.DeclareCacheEntry(
@@ -90,7 +76,6 @@ class HumanController(LeafSystem):
                     calc=lambda c, value: value.set_value(self._law(c))))
             law = cache.Eval
             prerequisites = {self.all_sources_ticket()}
-        self._lean = 0.0
         self.DeclareVectorOutputPort("u_r", n_r, lambda c, o: o.SetFromVector(law(c)[0]),
                                      prerequisites)
         self.DeclareVectorOutputPort("y", n_out, lambda c, o: o.SetFromVector(law(c)[1]),
@@ -105,16 +90,13 @@ class HumanController(LeafSystem):
         r = affine_in_torque(m, self.plant.constraints(domain, (0.0, 0.0)), q, v)
         qdd_per_u_r = r.A[:, self._r]
         qdd_drift = r.A[:, self._s] @ u_s + r.a
-        nu = self.output_acceleration(out, domain)
+        nu = self.output_acceleration(out)
         A = out.J @ qdd_per_u_r
         return np.linalg.solve(A, nu - out.J @ qdd_drift - out.Jdot_v), out.y
 
-    def output_acceleration(self, out, domain: int, lean: float | None = None) -> np.ndarray:
-        """ν = −K_p (y − Δ) − K_d ẏ, Δ = lean · τ on the stance hip (speed regulation)."""
-        lean = self._lean if lean is None else lean
-        offset = np.zeros_like(out.y)
-        offset[self._stance_hip[domain]] = lean * min(max(out.tau, 0.0), 1.0)
-        return -self.config.kp * (out.y - offset) - self.config.kd * out.y_dot
+    def output_acceleration(self, out) -> np.ndarray:
+        """ν = −K_p y − K_d ẏ on the human's outputs."""
+        return -self.config.kp * out.y - self.config.kd * out.y_dot
 
     def _law(self, context) -> tuple[np.ndarray, np.ndarray]:
         x = self.x_port.Eval(context)
@@ -123,17 +105,4 @@ class HumanController(LeafSystem):
         return self.torque(x[:nq], x[nq:], self.u_s_port.Eval(context), domain)
 
     def _update(self, context, discrete_state) -> None:
-        old = context.get_discrete_state(0).get_value()
-        domain_prev, t_start, lean = old[-3], old[-2], old[-1]
-        domain = int(round(self.domain_port.Eval(context)[0]))
-        t = context.get_time()
-        if domain != domain_prev:
-            if domain_prev >= 0 and t_start > 0 and self.config.speed_gain > 0:
-                nominal = 1.0 / self._nominal_rate[int(domain_prev)]
-                excess = (t - t_start) / nominal - 1.0
-                lean = float(np.clip(lean + self.config.speed_gain * excess,
-                                     -self.config.speed_lean_max, self.config.speed_lean_max))
-            t_start = t if domain_prev >= 0 else 1e-9
-        self._lean = lean
-        value = np.concatenate([*self._law(context), [domain, t_start, lean]])
-        discrete_state.get_mutable_vector(0).SetFromVector(value)
+        discrete_state.get_mutable_vector(0).SetFromVector(np.concatenate(self._law(context)))

@@ -53,7 +53,7 @@ class InteractionForceOracle(LeafSystem):
         nu = np.empty(len(g.outputs))
         nu[prosthesis] = self.clf.nu_pd(out.y[prosthesis], out.y_dot[prosthesis])
         human_out = dc.replace(out, y=out.y[human], y_dot=out.y_dot[human])
-        nu[human] = self.human.output_acceleration(human_out, domain)
+        nu[human] = self.human.output_acceleration(human_out)
         u = np.linalg.solve(out.J @ r.A, nu - out.J @ r.a - out.Jdot_v)
         lam = r.L @ u + r.l
         return u, lam[r.constraints.rows["F_f"]]

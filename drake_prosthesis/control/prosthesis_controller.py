@@ -47,6 +47,16 @@ Diagnostics = namedview("Diagnostics", [
 
 
 @dc.dataclass
+class Command:
+    """One tick's result: torque, the QP's J̄_hᵀλ̄_h (for the estimator; zero
+    without a QP) and the interaction term the law assumed (zero if none)."""
+
+    u: np.ndarray
+    JtL: np.ndarray
+    force: np.ndarray
+
+
+@dc.dataclass
 class ProsthesisControlConfig:
     """The prosthesis side. Defaults: the paper's simulation (1 kHz, N = 1)."""
 
@@ -154,28 +164,29 @@ class ProsthesisController(LeafSystem):
         first_tick = domain != int(previous)
         d = Diagnostics(np.zeros(self._n_diag))
         d.domain = domain
-        self._force_used = np.zeros(self.nv)
         if domain == PS:
-            u, JtL = self._stance(context, q, v, first_tick, d)
+            cmd = self._stance(context, q, v, first_tick, d)
         else:
-            u, JtL = self._swing(context, q, v, d), np.zeros(self.nv)
+            cmd = self._swing(context, q, v, d)
+        u = cmd.u
         d.u_raw = u[0]
         if not np.all(np.isfinite(u)):
             u, d.fallback = np.zeros(self.nu), 1.0
         u = np.clip(u, -self.u_max, self.u_max)
         d.u = u[0]
-        value = np.concatenate([u, JtL, self._force_used, d[:], [domain]])
+        value = np.concatenate([u, cmd.JtL, cmd.force, d[:], [domain]])
         discrete_state.get_mutable_vector(0).SetFromVector(value)
 
     def _force(self, context, q, v, which: str) -> np.ndarray:
         if which == "exact":
-            force = self.sub.interaction_jacobian(q, v).T @ self.F_f_port.Eval(context)
-        elif which == "estimate":
-            force = self.F_hat_port.Eval(context)
-        else:
-            force = np.zeros(self.nv)
-        self._force_used = force
-        return force
+            return self.sub.interaction_jacobian(q, v).T @ self.F_f_port.Eval(context)
+        if which == "estimate":
+            return self.F_hat_port.Eval(context)
+        return np.zeros(self.nv)
+
+    def _command(self, u: np.ndarray, JtL=None, force=None) -> Command:
+        zero = np.zeros(self.nv)
+        return Command(u, zero if JtL is None else JtL, zero if force is None else force)
 
     def _pd_stance(self, q, v, d) -> np.ndarray:
         g = self.gait_ps
@@ -184,36 +195,37 @@ class ProsthesisController(LeafSystem):
         d.tau, d.y, d.y_dot, d.y_desired = out.tau, out.y[0], out.y_dot[0], out.y_desired[0]
         return pd_torque(out.y, out.y_dot, self.config.pd_kp, self.config.pd_kd)
 
-    def _stance(self, context, q, v, first_tick: bool, d) -> tuple[np.ndarray, np.ndarray]:
+    def _stance(self, context, q, v, first_tick: bool, d) -> Command:
         law = self.config.stance
-        JtL = np.zeros(self.nv)
         if law == "pd":
-            return self._pd_stance(q, v, d), JtL
+            return self._command(self._pd_stance(q, v, d))
         which = {"id-clf-qp": "none", "id-clf-qp-ff": "exact", "id-clf-qp-fest": "estimate"}[law]
         if which == "estimate" and first_tick:
             # The estimator's history ends at the impact: nothing to estimate from yet.
             d.fallback = 1.0
-            return self._pd_stance(q, v, d), JtL
+            return self._command(self._pd_stance(q, v, d))
         d.estimate_available = 1.0
-        r = self.qp.solve(q, v, self.gait_ps, self._force(context, q, v, which))
+        force = self._force(context, q, v, which)
+        r = self.qp.solve(q, v, self.gait_ps, force)
         out = r.outputs
         d.tau, d.y, d.y_dot, d.y_desired = out.tau, out.y[0], out.y_dot[0], out.y_desired[0]
         d.V, d.Vdot, d.bound, d.delta = r.V, r.Vdot, r.bound, r.delta
         d.qp_status, d.qp_solve_us = r.status, r.solve_time_s * 1e6
         if not r.success:
             d.qp_failed, d.fallback = 1.0, 1.0
-            return self._pd_stance(q, v, d), JtL
+            return self._command(self._pd_stance(q, v, d), force=force)
         d.qp_solved = 1.0
-        return r.u, r.J_h.T @ r.lam
+        return self._command(r.u, r.J_h.T @ r.lam, force)
 
-    def _swing(self, context, q, v, d) -> np.ndarray:
+    def _swing(self, context, q, v, d) -> Command:
         tau, tau_dot = self.phase_port.Eval(context)
         g = self.gait_pns
         y, y_dot, ydd_d = swing_outputs(q[self._q_idx], v[self._v_idx], g.alpha, tau, tau_dot)
         d.tau, d.y, d.y_dot = tau, y[0], y_dot[0]
         d.y_desired = q[self._q_idx][0] - y[0]
         if self.config.swing == "pd":
-            return pd_torque(y, y_dot, self.config.pd_kp, self.config.pd_kd)
+            return self._command(pd_torque(y, y_dot, self.config.pd_kp, self.config.pd_kd))
         qdd = ydd_d - self.config.swing_kp * y - self.config.swing_kd * y_dot
         force = self._force(context, q, v, self.config.swing_force)
-        return swing_feedback_linearization(self.model, q, v, self._v_idx, qdd, force)
+        u = swing_feedback_linearization(self.model, q, v, self._v_idx, qdd, force)
+        return self._command(u, force=force)

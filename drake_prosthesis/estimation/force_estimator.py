@@ -42,11 +42,6 @@ class _History:
         self.domain = None
         self.residuals: collections.deque = collections.deque(maxlen=n)
 
-    def average(self, size: int) -> np.ndarray:
-        if not self.residuals:
-            return np.zeros(size)
-        return np.mean(np.array(self.residuals), axis=0)
-
 
 class ForceEstimator(LeafSystem):
     """Residual-dynamics estimator, updated at the controller's rate.
