@@ -74,8 +74,12 @@ class ProsthesisControlConfig:
     #: OSQP's iteration cap; a solve that hits it is a failed tick (PD fallback).
     qp_max_iter: int = 20000
     #: PD gains on the knee (Nm/rad, Nm s/rad): the stance baseline and fallback.
-    pd_kp: float = 300.0
-    pd_kd: float = 15.0
+    #: Stiff enough to carry body weight on a bent knee (softer gains buckle it).
+    pd_kp: float = 3000.0
+    pd_kd: float = 100.0
+    #: PD gains of the swing knee (the paper's hardware swing law).
+    swing_pd_kp: float = 150.0
+    swing_pd_kd: float = 6.0
     #: Swing feedback linearization gains (1/s², 1/s).
     swing_kp: float = 400.0
     swing_kd: float = 40.0
@@ -224,7 +228,8 @@ class ProsthesisController(LeafSystem):
         d.tau, d.y, d.y_dot = tau, y[0], y_dot[0]
         d.y_desired = q[self._q_idx][0] - y[0]
         if self.config.swing == "pd":
-            return self._command(pd_torque(y, y_dot, self.config.pd_kp, self.config.pd_kd))
+            return self._command(pd_torque(y, y_dot, self.config.swing_pd_kp,
+                                           self.config.swing_pd_kd))
         qdd = ydd_d - self.config.swing_kp * y - self.config.swing_kd * y_dot
         force = self._force(context, q, v, self.config.swing_force)
         u = swing_feedback_linearization(self.model, q, v, self._v_idx, qdd, force)
