@@ -26,20 +26,21 @@ from drake_prosthesis.gait.verification import check_gait
 TARGET_SOLVE_S = 60.0
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--repeats", type=int, default=3)
-    p.add_argument("--data", type=Path, default=None)
-    p.add_argument("--solver", choices=("snopt", "ipopt"), default="snopt")
-    args = p.parse_args(argv)
+def run_gait_benchmark(repeats: int = 3, data: Path | None = None, solver: str = "snopt"
+                       ) -> tuple[dict[str, list[float]], list[str], list, object]:
+    """Builds and solves the gait problem ``repeats`` times from the data-based guess.
 
-    human = load_human_gait(args.data)
+    Returns the per-repeat timings (``build (s)``, ``solve (s)``, ``evaluations``,
+    ``check (s)``), the dumped gait of each repeat, the checks of each repeat and the
+    human data. ``python -m benchmarks`` reuses it for its gait row.
+    """
+    human = load_human_gait(data)
     rows: dict[str, list[float]] = {"build (s)": [], "solve (s)": [], "evaluations": [],
                                     "check (s)": []}
     gaits, reports = [], []
-    for i in range(args.repeats):
+    for i in range(repeats):
         t0 = time.perf_counter()
-        problem = GaitProblem(human, GaitOptions(solver=args.solver))
+        problem = GaitProblem(human, GaitOptions(solver=solver))
         t1 = time.perf_counter()
         sol = problem.solve()
         t2 = time.perf_counter()
@@ -51,8 +52,18 @@ def main(argv: list[str] | None = None) -> int:
         rows["check (s)"].append(t3 - t2)
         gaits.append(dump_typed(sol.gait))
         reports.append(report)
-        print(f"repeat {i + 1}/{args.repeats}: {sol.status}, {t2 - t1:.1f} s", file=sys.stderr)
+        print(f"repeat {i + 1}/{repeats}: {sol.status}, {t2 - t1:.1f} s", file=sys.stderr)
+    return rows, gaits, reports, human
 
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--data", type=Path, default=None)
+    p.add_argument("--solver", choices=("snopt", "ipopt"), default="snopt")
+    args = p.parse_args(argv)
+
+    rows, gaits, reports, human = run_gait_benchmark(args.repeats, args.data, args.solver)
     print(f"gait optimization, {args.solver}, {args.repeats} repeats, data {human.source}")
     print(f"{'':<14}{'median':>10}{'min':>10}{'max':>10}")
     for name, values in rows.items():

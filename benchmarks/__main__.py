@@ -1,0 +1,185 @@
+"""``python -m benchmarks [--quick] [--only NAME[,NAME]]``: issue 7's benchmark table.
+
+Benchmarks (``--only`` names): ``tick`` (one id-clf-qp-fest tick, QP updated in place,
+against the same QP rebuilt every tick), ``sim`` (real-time factor of 10 s of paper-sim
+walking), ``gait`` (the gait solve, ``bench_gait``), ``memory`` (peak RSS of a 20-step
+``drake-prosthesis simulate`` in a child process), ``scaling`` (wall time against the
+number of steps: a + b·steps, R²). Every row is median / min / max over the repeats of
+this run; ratios are taken within this run. ``--quick`` is a smoke test: fewer repeats
+and shorter runs (its numbers are not the targets' conditions).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+
+BENCHMARKS = ("tick", "sim", "gait", "memory", "scaling")
+
+#: Issue 7's targets.
+TICK_TARGET_US = 150.0
+REBUILD_RATIO_TARGET = 2.5
+RTF_TARGET = 3.0
+GAIT_TARGET_S = 60.0
+MEMORY_TARGET_B = 1024 ** 3
+TORQUE_TOL = 1e-6
+
+
+class Table:
+    def __init__(self):
+        self.rows: list[tuple] = []
+
+    def add(self, name: str, unit: str, values: list[float], target: str = "—",
+            ok: bool | None = None, fmt: str = "{:.1f}") -> None:
+        values = [float(v) for v in values]
+        med = statistics.median(values)
+        result = "—" if ok is None else ("PASS" if ok else "FAIL")
+        self.rows.append((name, unit, fmt.format(med), fmt.format(min(values)),
+                          fmt.format(max(values)), str(len(values)), target, result))
+
+    def print(self) -> None:
+        header = ("benchmark", "unit", "median", "min", "max", "n", "target", "result")
+        widths = [max(len(r[i]) for r in (header, *self.rows)) for i in range(len(header))]
+        line = "  ".join(h.ljust(w) if i < 2 else h.rjust(w)
+                         for i, (h, w) in enumerate(zip(header, widths, strict=True)))
+        print(line)
+        print("-" * len(line))
+        for r in self.rows:
+            print("  ".join(c.ljust(w) if i < 2 else c.rjust(w)
+                            for i, (c, w) in enumerate(zip(r, widths, strict=True))), flush=True)
+
+
+def log(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
+
+
+def bench_tick(table: Table, quick: bool) -> None:
+    from benchmarks import tick
+
+    n_states, repeats = (40, 1) if quick else (200, 5)
+    s = tick.setup(steps=1, max_states=n_states)
+    log(f"tick: {len(s.inputs)} stance states, {repeats} passes")
+    r = tick.run_ticks(s, repeats)
+    med_up, med_re = statistics.median(r["update"]), statistics.median(r["rebuild"])
+    table.add("tick: id-clf-qp-fest, QP updated in place", "µs", r["update"],
+              f"≤ {TICK_TARGET_US:.0f}", med_up <= TICK_TARGET_US)
+    table.add("tick: same QP rebuilt every tick", "µs", r["rebuild"])
+    table.add("tick: ratio rebuild/update (paired)", "×", r["ratio"],
+              f"≥ {REBUILD_RATIO_TARGET}", statistics.median(r["ratio"]) >= REBUILD_RATIO_TARGET,
+              fmt="{:.2f}")
+    table.add("tick: ratio of the medians", "×", [med_re / med_up], fmt="{:.2f}")
+    table.add("tick: of which residual_dynamics", "µs", r["residual"])
+    table.add("tick: of which OSQP Solve (update)", "µs", r["osqp"])
+    table.add("tick: of which OSQP Solve (rebuilt)", "µs", r["osqp_rebuild"])
+    table.add("tick: |u_update - u_rebuilt|", "Nm", r["max_du"], f"≤ {TORQUE_TOL:g}",
+              max(r["max_du"]) <= TORQUE_TOL, fmt="{:.1e}")
+
+
+def bench_sim(table: Table, quick: bool) -> None:
+    from benchmarks.sim import walk
+
+    sim_time, repeats = (1.0, 1) if quick else (10.0, 3)
+    rtf, wall, steps = [], [], []
+    for i in range(repeats):
+        s = walk(sim_time)
+        log(f"sim {i + 1}/{repeats}: {s['sim_time_s']:.2f} s simulated in "
+            f"{s['wall_time_s']:.1f} s, {s['steps_completed']} steps, fell {s['fell']}")
+        rtf.append(s["sim_time_s"] / s["wall_time_s"])
+        wall.append(s["wall_time_s"])
+        steps.append(s["steps_completed"])
+    table.add(f"sim: wall time of {sim_time:g} s paper-sim (ff)", "s", wall, fmt="{:.2f}")
+    table.add("sim: real-time factor (sim s / wall s)", "×", rtf, f"≥ {RTF_TARGET:g}",
+              statistics.median(rtf) >= RTF_TARGET, fmt="{:.3f}")
+    table.add("sim: steps walked", "steps", steps, fmt="{:.0f}")
+
+
+def bench_gait(table: Table, quick: bool) -> None:
+    from benchmarks.bench_gait import run_gait_benchmark
+
+    repeats = 1 if quick else 3
+    rows, gaits, reports, _ = run_gait_benchmark(repeats)
+    solve = rows["solve (s)"]
+    table.add("gait: build the program", "s", rows["build (s)"], fmt="{:.2f}")
+    table.add("gait: solve from the data-based guess", "s", solve, f"≤ {GAIT_TARGET_S:g}",
+              statistics.median(solve) <= GAIT_TARGET_S and reports[0].status.endswith("Found")
+              and all(g == gaits[0] for g in gaits), fmt="{:.2f}")
+    table.add("gait: solver evaluations", "", rows["evaluations"], fmt="{:.0f}")
+
+
+def bench_memory(table: Table, quick: bool) -> None:
+    from benchmarks.sim import peak_rss_bytes
+
+    steps, repeats = (2, 1) if quick else (20, 2)
+    peaks = []
+    for i in range(repeats):
+        peak, wall, code = peak_rss_bytes(steps)
+        log(f"memory {i + 1}/{repeats}: {steps} steps, peak {peak / 2**20:.0f} MiB, "
+            f"{wall:.1f} s, exit {code}")
+        if code != 0:
+            raise RuntimeError(f"drake-prosthesis simulate exited with {code}")
+        peaks.append(peak / 2**20)
+    table.add(f"memory: peak RSS, {steps}-step simulate (CLI)", "MiB", peaks,
+              f"≤ {MEMORY_TARGET_B / 2**20:.0f}",
+              statistics.median(peaks) * 2**20 <= MEMORY_TARGET_B, fmt="{:.0f}")
+
+
+def bench_scaling(table: Table, quick: bool) -> None:
+    from benchmarks.sim import linear_fit, walk
+
+    counts, repeats = ((1, 2), 1) if quick else ((4, 8, 16), 2)
+    walls: dict[int, list[float]] = {n: [] for n in counts}
+    slopes, intercepts, r2s = [], [], []
+    for i in range(repeats):
+        row = []
+        for n in counts:
+            s = walk(60.0, steps=n)
+            if s["steps_completed"] != n:
+                raise RuntimeError(f"scaling: walked {s['steps_completed']} of {n} steps")
+            walls[n].append(s["total_wall_s"])
+            row.append(s["total_wall_s"])
+            log(f"scaling {i + 1}/{repeats}: {n} steps in {s['total_wall_s']:.1f} s "
+                f"({s['sim_time_s']:.2f} s simulated)")
+        a, b, r2 = linear_fit(list(counts), row)
+        intercepts.append(a)
+        slopes.append(b)
+        r2s.append(r2)
+    for n in counts:
+        table.add(f"scaling: {n}-step simulate() call", "s", walls[n], fmt="{:.2f}")
+    table.add("scaling: slope b (wall = a + b·steps)", "s/step", slopes, fmt="{:.3f}")
+    table.add("scaling: intercept a", "s", intercepts, fmt="{:.3f}")
+    table.add("scaling: linearity R²", "", r2s, fmt="{:.4f}")
+
+
+RUNNERS = {"tick": bench_tick, "sim": bench_sim, "gait": bench_gait, "memory": bench_memory,
+           "scaling": bench_scaling}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m benchmarks",
+                                description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true",
+                   help="smoke test: fewer repeats and shorter runs")
+    p.add_argument("--only", default=None,
+                   help=f"comma-separated subset of: {', '.join(BENCHMARKS)}")
+    args = p.parse_args(argv)
+    names = BENCHMARKS if args.only is None else tuple(args.only.split(","))
+    unknown = [n for n in names if n not in BENCHMARKS]
+    if unknown:
+        p.error(f"unknown benchmark {', '.join(unknown)} (valid: {', '.join(BENCHMARKS)})")
+    table = Table()
+    t0 = time.perf_counter()
+    for name in names:
+        log(f"== {name}")
+        RUNNERS[name](table, args.quick)
+    mode = "quick" if args.quick else "full"
+    print(f"benchmarks ({mode}; {', '.join(names)}; {time.perf_counter() - t0:.0f} s)")
+    table.print()
+    failed = [r[0] for r in table.rows if r[-1] == "FAIL"]
+    print(f"targets failed: {len(failed)}" + (f" ({'; '.join(failed)})" if failed else ""))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,219 @@
+"""The control-tick benchmark: one tick of id-clf-qp-fest on logged stance states.
+
+A tick is what the estimator and the controller compute at 1 kHz in prosthesis
+stance: the estimator's residual 𝓕_{k−1} (``residual_dynamics``: D̄, H̄ at the last
+sample) and the ID-CLF-QP (outputs, D̄, H̄, J̄_h, J̄̇_h q̄̇, the CLF terms, the
+coefficient update and the OSQP solve). The states are the subsystem states x̄ of a
+short id-clf-qp-ff walk (which walks), mapped from the logged full state x by
+``subsystem_state_from_full``; the interaction term is the logged ``F_used``.
+
+``RebuiltIDCLFQP`` is the comparison: the same matrices, but a new
+``MathematicalProgram`` built with the matrix API every tick.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import time
+
+import numpy as np
+from pydrake.solvers import MathematicalProgram
+
+from drake_prosthesis.control.id_clf_qp import IDCLFQP, QPResult
+from drake_prosthesis.control.prosthesis_controller import Diagnostics, ProsthesisController
+from drake_prosthesis.diagram import prosthesis_torque_limits
+from drake_prosthesis.estimation.force_estimator import residual_dynamics
+from drake_prosthesis.gait.gait_file import DEFAULT_GAIT_FILE, DomainGait, load_gait
+from drake_prosthesis.gait.outputs import output_terms
+from drake_prosthesis.hybrid_plant import PS
+from drake_prosthesis.model_generation import model_path
+from drake_prosthesis.params import load_model_params
+from drake_prosthesis.planar_model import PlanarModel
+from drake_prosthesis.scenarios import load_scenario
+from drake_prosthesis.simulation import simulate
+from drake_prosthesis.subsystem import ProsthesisSubsystem, subsystem_state_from_full
+
+
+class RebuiltIDCLFQP(IDCLFQP):
+    """IDCLFQP's matrices, but a new MathematicalProgram from scratch every tick.
+
+    The matrix assembly is copied from ``IDCLFQP.solve``; only the program differs:
+    new variables, AddQuadraticCost, AddLinearEqualityConstraint, AddLinearConstraint
+    and two AddBoundingBoxConstraint, then the same OsqpSolver and options.
+    """
+
+    def solve(self, q: np.ndarray, v: np.ndarray, gait: DomainGait, force: np.ndarray
+              ) -> QPResult:
+        nv, nu, nh = self.sizes
+        w = self.weights
+        out = output_terms(self.model, q, v, gait.outputs, gait.alpha, gait.stance_foot,
+                           gait.theta_plus, gait.theta_minus)
+        m = self.model
+        D, H = m.mass_matrix(), m.bias()
+        J_h = np.vstack([m.point_jacobian(c.frame, c.axes) for c in self.contacts])
+        Jdot_h_v = np.concatenate([m.point_bias_acceleration(c.frame, c.axes)
+                                   for c in self.contacts])
+        xi = np.concatenate([out.y, out.y_dot])
+        V, LfV, LgV = self.clf.V(xi), self.clf.LfV(xi), self.clf.LgV(xi)
+        nu_pd = self.clf.nu_pd(out.y, out.y_dot)
+
+        J_c = np.vstack([out.J, J_h])
+        r_c = np.concatenate([out.Jdot_v - nu_pd, Jdot_h_v])
+        n = nv + nu + nh + 1
+        Q = np.zeros((n, n))
+        Q[:nv, :nv] = 2.0 * J_c.T @ J_c
+        Q[np.diag_indices_from(Q)] += 2.0 * w.sigma
+        b = np.zeros(n)
+        b[:nv] = 2.0 * J_c.T @ r_c
+        b[-1] = w.rho
+        Aeq = np.zeros((nv, n))
+        Aeq[:, :nv] = D
+        Aeq[:, nv:nv + nu] = -self.model.B
+        Aeq[:, nv + nu:nv + nu + nh] = -J_h.T
+        bound = -self.clf.rate * V
+        Aclf = np.zeros((1, n))
+        Aclf[0, :nv] = LgV @ out.J
+        Aclf[0, -1] = -1.0
+        ub = bound - LfV - LgV @ out.Jdot_v
+
+        prog = MathematicalProgram()
+        qdd = prog.NewContinuousVariables(nv, "qdd")
+        u_var = prog.NewContinuousVariables(nu, "u_s")
+        lam_var = prog.NewContinuousVariables(nh, "lambda_h")
+        delta_var = prog.NewContinuousVariables(1, "delta")
+        variables = np.concatenate([qdd, u_var, lam_var, delta_var])
+        prog.AddQuadraticCost(Q, b, variables, is_convex=True)
+        prog.AddLinearEqualityConstraint(Aeq, force - H, variables)
+        prog.AddLinearConstraint(Aclf, np.array([-np.inf]), np.array([ub]), variables)
+        prog.AddBoundingBoxConstraint(-self.u_max, self.u_max, u_var)
+        prog.AddBoundingBoxConstraint(0.0, np.inf, delta_var)
+
+        t0 = time.perf_counter()
+        result = self.solver.Solve(prog, None, self.options)
+        solve_time = time.perf_counter() - t0
+        status = int(result.get_solver_details().status_val)
+        x = result.GetSolution(variables)
+        qdd_s, u = x[:nv], x[nv:nv + nu]
+        lam, delta = x[nv + nu:nv + nu + nh], float(x[-1])
+        Vdot = LfV + float(LgV @ (out.Jdot_v + out.J @ qdd_s))
+        return QPResult(u, lam, qdd_s, delta, V, Vdot, bound, status, solve_time, out, J_h)
+
+
+@dc.dataclass
+class TickInput:
+    """One stance tick: x̄_{k−1}, x̄_k, last tick's u_s and J̄_hᵀλ̄_h, and F."""
+
+    q_prev: np.ndarray
+    v_prev: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    dt: float
+    u_prev: np.ndarray
+    JtL_prev: np.ndarray
+    force: np.ndarray
+
+
+@dc.dataclass
+class TickSetup:
+    inputs: list[TickInput]
+    #: One estimator model (own context) per variant and one for the residual alone.
+    estimator_models: dict[str, PlanarModel]
+    update_qp: IDCLFQP
+    rebuilt_qp: RebuiltIDCLFQP
+    gait: DomainGait
+
+
+def stance_ticks(steps: float = 1.0, max_states: int = 200) -> list[TickInput]:
+    """Pairs of consecutive stance ticks of an id-clf-qp-ff walk, evenly thinned."""
+    config = load_scenario("paper-sim", controller="id-clf-qp-ff", steps=max(1, round(steps)))
+    config.max_sim_time_s = 10.0
+    logs = simulate(config).logs
+    params = load_model_params(config.params_file or None)
+    full = PlanarModel(model_path(params, "human_prosthesis", config.model_config))
+    sub = PlanarModel(model_path(params, "prosthesis", config.model_config))
+    t, x = logs["t"], logs["x"]
+    t_ticks = logs["t_ticks"]
+    if len(t) != len(t_ticks) or not np.allclose(t, t_ticks):
+        raise RuntimeError("the plant log and the tick log are not on the same samples")
+    domain = np.round(logs["domain"][:, 0]).astype(int)
+    solved = logs["diagnostics"][:, Diagnostics._fields.index("qp_solved")]
+    nq = full.nq
+    states = [subsystem_state_from_full(full, sub, xi[:nq], xi[nq:]) for xi in x]
+    inputs = []
+    for k in range(1, len(t)):
+        if domain[k] != PS or domain[k - 1] != PS or solved[k] != 1.0:
+            continue
+        inputs.append(TickInput(states[k - 1].q, states[k - 1].v, states[k].q, states[k].v,
+                                float(t[k] - t[k - 1]), logs["u_s"][k], logs["Jh_T_lambda"][k],
+                                logs["F_used"][k]))
+    if not inputs:
+        raise RuntimeError("no stance ticks in the log")
+    keep = np.unique(np.linspace(0, len(inputs) - 1, min(max_states, len(inputs))).astype(int))
+    return [inputs[i] for i in keep]
+
+
+def setup(steps: float = 1.0, max_states: int = 200) -> TickSetup:
+    """The logged ticks and the estimator/controller objects of id-clf-qp-fest."""
+    inputs = stance_ticks(steps, max_states)
+    config = load_scenario("paper-sim", controller="id-clf-qp-fest")
+    params = load_model_params(config.params_file or None)
+    urdf = model_path(params, "prosthesis", config.model_config)
+    # The estimator's own contexts, as in the diagram (one per variant timed).
+    estimators = {k: PlanarModel(urdf) for k in ("update", "rebuild", "residual")}
+    sub = PlanarModel(urdf)
+    gait = load_gait(config.gait_file or DEFAULT_GAIT_FILE)
+    u_max = prosthesis_torque_limits(params, sub)
+    controller = ProsthesisController(ProsthesisSubsystem(sub), gait, u_max, config.prosthesis)
+    qp = controller.qp
+    rebuilt = RebuiltIDCLFQP(ProsthesisSubsystem(PlanarModel(urdf)), controller.clf, u_max,
+                             qp.weights)
+    return TickSetup(inputs, estimators, qp, rebuilt, controller.gait_ps)
+
+
+def tick(s: TickSetup, variant: str, i: TickInput) -> tuple[np.ndarray, QPResult]:
+    """One id-clf-qp-fest tick (``variant`` update or rebuild): the residual, then the QP."""
+    qp = s.update_qp if variant == "update" else s.rebuilt_qp
+    residual = residual_dynamics(s.estimator_models[variant], i.q_prev, i.v_prev, i.v, i.dt,
+                                 i.u_prev, i.JtL_prev)
+    return residual, qp.solve(i.q, i.v, s.gait, i.force)
+
+
+def run_ticks(s: TickSetup, repeats: int) -> dict[str, list[float]]:
+    """Per-tick times (µs) of both variants, interleaved on the same state.
+
+    Keys: ``update``, ``rebuild`` (whole tick), ``ratio`` (rebuild/update of the same
+    state in the same pass), ``residual`` (residual_dynamics alone), ``osqp`` (the
+    OsqpSolver.Solve call inside the update tick), ``max_du`` (|u_update − u_rebuild|).
+    """
+    out: dict[str, list[float]] = {k: [] for k in ("update", "rebuild", "ratio", "residual",
+                                                   "osqp", "osqp_rebuild", "max_du")}
+    clock = time.perf_counter_ns
+    for i in s.inputs:  # warm-up: one pass of each
+        tick(s, "update", i)
+        tick(s, "rebuild", i)
+    for _ in range(repeats):
+        for i in s.inputs:
+            t0 = clock()
+            _, r_up = tick(s, "update", i)
+            t1 = clock()
+            _, r_re = tick(s, "rebuild", i)
+            t2 = clock()
+            residual_dynamics(s.estimator_models["residual"], i.q_prev, i.v_prev, i.v, i.dt,
+                              i.u_prev, i.JtL_prev)
+            t3 = clock()
+            up, re = (t1 - t0) / 1e3, (t2 - t1) / 1e3
+            out["update"].append(up)
+            out["rebuild"].append(re)
+            out["ratio"].append(re / up)
+            out["residual"].append((t3 - t2) / 1e3)
+            out["osqp"].append(r_up.solve_time_s * 1e6)
+            out["osqp_rebuild"].append(r_re.solve_time_s * 1e6)
+            out["max_du"].append(float(np.max(np.abs(r_up.u - r_re.u))))
+    return out
+
+
+def torque_difference(s: TickSetup) -> float:
+    """max over the states of |u_update − u_rebuild| (both from a fresh solve)."""
+    return max(float(np.max(np.abs(s.update_qp.solve(i.q, i.v, s.gait, i.force).u
+                                   - s.rebuilt_qp.solve(i.q, i.v, s.gait, i.force).u)))
+               for i in s.inputs)
