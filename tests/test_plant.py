@@ -139,3 +139,24 @@ def test_diagram_cli_writes_dot(tmp_path):
     for name in ("plant", "human_controller", "prosthesis_controller", "scene_graph",
                  "u_r", "u_s", "F_f", "lambda_g"):
         assert name in dot
+
+
+def test_same_config_gives_identical_logs():
+    """Determinism: two runs of one config produce bit-identical logs."""
+    config = load_scenario("paper-hardware", controller="id-clf-qp-fest", steps=1)
+    config.max_sim_time_s = 0.3
+    config.hardware.encoder_noise_rad = 1e-3
+    config.hardware.seed = 7
+    from drake_prosthesis.control.prosthesis_controller import Diagnostics
+    timing = Diagnostics._fields.index("qp_solve_us")  # wall-clock, not state
+
+    def logs(result):
+        return {"x": result.logs["x"], "u_s": result.logs["u_s"],
+                "diagnostics": np.delete(result.logs["diagnostics"], timing, axis=1)}
+
+    a, b = logs(simulate(config)), logs(simulate(config))
+    for key in a:
+        assert np.array_equal(a[key], b[key]), key
+    config.hardware.seed = 8
+    c = logs(simulate(config))
+    assert not np.array_equal(a["diagnostics"], c["diagnostics"])
