@@ -4,6 +4,7 @@
     drake-prosthesis models [--params FILE] [--out DIR]
     drake-prosthesis diagram [--scenario NAME] [--out DIR]
     drake-prosthesis gait [--data FILE] [--out FILE] [--plot FILE]
+    drake-prosthesis figures [--scenario NAME] [--log-dir DIR] [--out DIR] [--steps N]
 
 User errors (unknown scenario or controller, bad config or parameter file)
 print one line and exit with code 2; a run whose walker fell exits with 1
@@ -51,6 +52,10 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--all", action="store_true",
                    help="regenerate the diagrams of every named scenario (the committed ones)")
     d.add_argument("--out", type=Path, default=REPO / "diagrams")
+
+    from drake_prosthesis.viz.figures_command import add_arguments as add_figures_arguments
+    add_figures_arguments(sub.add_parser(
+        "figures", help="the paper's Figs. 3, 4a, 4b, 5 and 6 from new runs or saved logs"))
 
     from drake_prosthesis.gait.command import add_arguments as add_gait_arguments
     add_gait_arguments(sub.add_parser(
@@ -119,6 +124,12 @@ def _compare(args) -> int:
     return 0 if all(c.passed for c in claims) else 1
 
 
+def _figures(args) -> int:
+    from drake_prosthesis.viz.figures_command import run
+
+    return run(args)
+
+
 def _gait(args) -> int:
     from drake_prosthesis.gait.command import run
 
@@ -126,7 +137,7 @@ def _gait(args) -> int:
 
 
 COMMANDS = {"simulate": _simulate, "compare": _compare, "models": _models, "diagram": _diagram,
-            "gait": _gait}
+            "gait": _gait, "figures": _figures}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -16,6 +16,7 @@ sources. Loggers record the plant's outputs and the controller's ticks.
 from __future__ import annotations
 
 import dataclasses as dc
+from collections.abc import Callable
 
 import numpy as np
 from pydrake.geometry import Box, Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, SceneGraph
@@ -92,8 +93,18 @@ def add_zero_torque(builder: DiagramBuilder, plant: HumanProsthesisPlant) -> Non
 
 
 def add_controllers(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: Gait,
-                    params: ModelParams, config: ScenarioConfig) -> ProsthesisController:
-    """Sensors, force estimator, prosthesis controller and human controller (Fig. 2)."""
+                    params: ModelParams, config: ScenarioConfig,
+                    prosthesis_controller_factory: Callable | None = None,
+                    ) -> ProsthesisController:
+    """Sensors, force estimator, prosthesis controller and human controller (Fig. 2).
+
+    ``prosthesis_controller_factory(subsystem, gait, u_max, config.prosthesis)``
+    (default ``ProsthesisController``) makes the prosthesis controller: a
+    LeafSystem with its ports (inputs ``x_bar``, ``domain``, ``swing_phase``,
+    ``F_hat``, ``F_f``; outputs ``u_s``, ``Jh_T_lambda``, ``F_used``,
+    ``diagnostics``). One without a RES-CLF (a ``clf`` attribute, which the
+    exact-F_f oracle of ``id-clf-qp-ff`` needs) reads the plant's F_f instead.
+    """
     sub_urdf = model_path(params, "prosthesis", config.model_config)
     sub = [PlanarModel(sub_urdf) for _ in range(6)]  # one shared context per system
     pc = config.prosthesis
@@ -110,7 +121,8 @@ def add_controllers(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: 
         motor = None
     estimator = builder.AddNamedSystem(
         "force_estimator", ForceEstimator(sub[1], pc.period_s, pc.estimator_n))
-    controller = builder.AddNamedSystem("prosthesis_controller", ProsthesisController(
+    make_controller = prosthesis_controller_factory or ProsthesisController
+    controller = builder.AddNamedSystem("prosthesis_controller", make_controller(
         ProsthesisSubsystem(sub[2]), gait, prosthesis_torque_limits(params, sub[2]), pc))
     human = builder.AddNamedSystem("human_controller",
                                    HumanController(plant, gait, config.human))
@@ -129,11 +141,14 @@ def add_controllers(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: 
     connect(controller.GetOutputPort("u_s"), estimator.GetInputPort("u_s"))
     connect(controller.GetOutputPort("Jh_T_lambda"), estimator.GetInputPort("Jh_T_lambda"))
     # ID-CLF-QP+F_f: F_f of eq. 3 under the full-order feedback-linearizing torque.
-    oracle = builder.AddNamedSystem("interaction_force_oracle", InteractionForceOracle(
-        plant, gait, human, controller.clf))
-    connect(plant.GetOutputPort("x"), oracle.GetInputPort("x"))
-    connect(plant.GetOutputPort("domain"), oracle.GetInputPort("domain"))
-    connect(oracle.GetOutputPort("F_f"), controller.GetInputPort("F_f"))
+    if hasattr(controller, "clf"):
+        oracle = builder.AddNamedSystem("interaction_force_oracle", InteractionForceOracle(
+            plant, gait, human, controller.clf))
+        connect(plant.GetOutputPort("x"), oracle.GetInputPort("x"))
+        connect(plant.GetOutputPort("domain"), oracle.GetInputPort("domain"))
+        connect(oracle.GetOutputPort("F_f"), controller.GetInputPort("F_f"))
+    else:
+        connect(plant.GetOutputPort("F_f"), controller.GetInputPort("F_f"))
     applied = controller.GetOutputPort("u_s")
     if motor is not None:
         connect(applied, motor.GetInputPort("u_command"))
@@ -148,8 +163,13 @@ def add_controllers(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: 
     return controller
 
 
-def build_diagram(config: ScenarioConfig, meshcat: Meshcat | None = None) -> BuiltDiagram:
-    """The whole scenario: plant, controllers, geometry, loggers (and Meshcat)."""
+def build_diagram(config: ScenarioConfig, meshcat: Meshcat | None = None,
+                  prosthesis_controller_factory: Callable | None = None) -> BuiltDiagram:
+    """The whole scenario: plant, controllers, geometry, loggers (and Meshcat).
+
+    ``prosthesis_controller_factory``: see ``add_controllers`` (a controller of
+    your own in place of ``ProsthesisController``).
+    """
     builder = DiagramBuilder()
     params = load_model_params(config.params_file or None)
     urdf = model_path(params, "human_prosthesis", config.model_config)
@@ -159,7 +179,8 @@ def build_diagram(config: ScenarioConfig, meshcat: Meshcat | None = None) -> Bui
         add_zero_torque(builder, plant)
     else:
         gait = load_gait(config.gait_file or DEFAULT_GAIT_FILE)
-        controller = add_controllers(builder, plant, gait, params, config)
+        controller = add_controllers(builder, plant, gait, params, config,
+                                     prosthesis_controller_factory)
 
     scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
     geometry = add_plant_geometry(builder, scene_graph, str(urdf))

@@ -206,3 +206,51 @@ def test_replay_animates_the_overlay_with_the_bodies(page, replay):
     end = _scene(page, "/drake/visualizer/human_prosthesis/torso")
     assert end["/drake/visualizer/human_prosthesis/torso"]["position"][2] < 0.7 * z0
     assert page.errors == []
+
+
+# --- a walk: the view follows the walker ---------------------------------------------
+@pytest.fixture(scope="module")
+def walk(tmp_path_factory):
+    out = tmp_path_factory.mktemp("walk")
+    html, log = out / "walk.html", out / "walk.npz"
+    assert main(["simulate", "--scenario", "paper-sim", "--controller", "id-clf-qp-ff",
+                 "--steps", "2", "--no-progress", "--html", str(html), "--log", str(log)]) == 0
+    return html, dict(np.load(log))
+
+
+@needs_chromium
+def test_walking_replay_keeps_the_walker_in_view(walk, tmp_path):
+    html, log = walk
+    model = PlanarModel(build_diagram(load_scenario("paper-sim")).plant.model.urdf)
+    nq = model.nq
+
+    def hip_x(k: int) -> float:
+        model.set_state(log["x"][k, :nq], log["x"][k, nq:])
+        return float(model.point_position("prosthesis_thigh")[0])
+
+    early, late = 3, len(log["t"]) - 4
+    assert hip_x(late) - hip_x(early) > 1.0, "two steps carry the hip over a metre"
+    with HeadlessChromium(800, 600) as browser:
+        load_replay(browser, html)
+        for k in (early, late):
+            t = float(log["t"][k])
+            show_replay_at(browser, t)
+            png = browser.screenshot()
+            (tmp_path / f"walk_{t:.2f}.png").write_bytes(png)
+            full = _image(png)
+            _show(browser, ["drake", "visualizer", "human_prosthesis"], False)
+            _show(browser, ["overlay"], False)
+            scene_only = _image(browser.screenshot())
+            _show(browser, ["drake", "visualizer", "human_prosthesis"], True)
+            _show(browser, ["overlay"], True)
+            h, w, _ = full.shape
+            walker = np.abs(full - scene_only).max(axis=2) > 30
+            rows, cols = np.nonzero(walker)
+            assert walker.sum() > 0.003 * h * w, f"no walker at t = {t} ({tmp_path})"
+            assert 0.35 * w < np.median(cols) < 0.65 * w, f"walker off-centre at t = {t}"
+            assert 0.25 * h < np.median(rows) < 0.75 * h, f"walker off-centre at t = {t}"
+            # The scene, not the camera, carries the shift: its roots sit at −x_hip.
+            s = _scene(browser, "/drake", "/overlay")
+            for root in ("/drake", "/overlay"):
+                assert s[root]["position"][0] == pytest.approx(-hip_x(k), abs=0.03), (root, t)
+        assert browser.errors == []

@@ -138,7 +138,8 @@ def fig5_hardware_tracking(results: dict, out_dir: Path, window_s: float = 3.0) 
 def fig6_clf(result, out_dir: Path, phases: int = 4) -> list[Path]:
     """V̇ against its bound −(γ/ε)V over stance phases, knee torque below (Fig. 6)."""
     logs = result.logs
-    segments = stance_segments(logs)[1:1 + phases]
+    # After the first stance (the start-up), or the first ones when a run fell early.
+    segments = stance_segments(logs)[1:1 + phases] or stance_segments(logs)[:phases]
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(6, 4.5), sharex=True)
     t = logs["t_ticks"]
     for i, seg in enumerate(segments):
@@ -147,7 +148,7 @@ def fig6_clf(result, out_dir: Path, phases: int = 4) -> list[Path]:
         top.plot(ts, _field(logs, "Vdot")[seg][solved], color="tab:blue",
                  label=r"$\dot V$" if i == 0 else None)
         top.plot(ts, _field(logs, "bound")[seg][solved], color="tab:red",
-                 label=r"$-rac{\gamma}{arepsilon}V$" if i == 0 else None)
+                 label=r"$-\frac{\gamma}{\varepsilon}V$" if i == 0 else None)
         bottom.plot(t[seg], logs["u_s"][seg, 0], color="tab:blue")
     top.set_ylabel(r"$\dot V$ (1/s)")
     top.set_title("Fig. 6: RES-CLF condition over stance phases")

@@ -13,6 +13,14 @@ visualizer's rate it draws, in Meshcat:
   ``force_scale_m_per_N`` metres per newton (default 1 m per 1000 N), drawn
   in front of the legs (toward the default camera). M_y is not drawn.
 
+The view follows the walker: a walk of 20 steps covers about 13 m, far out
+of a fixed camera's view, and a Meshcat recording cannot animate the camera
+(its orbit controls re-aim it at a fixed target every frame). So the camera
+stays put and the scene moves instead: each publish translates the roots of
+the drawing (``/drake``, the visualizer's, and the overlay's prefix) by
+−x_hip, the hip's (the socket's) world x. Positions inside the scene stay
+world positions; only the root nodes carry the shift.
+
 Every SetTransform / SetProperty call passes ``time_in_recording`` = the
 context time, so while Meshcat records (``MeshcatVisualizer.StartRecording``
 starts the Meshcat's own recording) the overlay lands in the same animation
@@ -44,6 +52,8 @@ MIN_ARROW_LENGTH_M = 1e-3
 #: a little ahead and above, framing a standing walker at the origin.
 CAMERA_FROM_M = (0.35, -2.0, 0.95)
 CAMERA_TARGET_M = (0.0, 0.0, 0.6)
+#: Scene roots translated by −x_hip so the fixed camera follows the walker (with the prefix).
+FOLLOW_PATHS = ("/drake",)
 
 
 @dc.dataclass(frozen=True)
@@ -61,6 +71,8 @@ class OverlayPose:
     force_origin: np.ndarray
     force_world: np.ndarray
     arrow_length_m: float
+    #: The hip's (socket's) world x: the scene is drawn shifted by minus this.
+    hip_x: float = 0.0
 
 
 class ReplayOverlay(LeafSystem):
@@ -72,13 +84,16 @@ class ReplayOverlay(LeafSystem):
     visualizer's) draws and records the overlay under ``prefix``; the
     initialization and forced publishes also (re)create its geometry. With
     ``set_view`` it also sets the initial camera (a side view) and hides
-    Meshcat's grid and axes.
+    Meshcat's grid and axes. With ``follow`` (default: ``set_view``) the
+    scene roots ``follow_paths`` and ``prefix`` are translated by −x_hip at
+    each publish, so the walker stays in the middle of the fixed view.
     """
 
     def __init__(self, meshcat: Meshcat, model: PlanarModel, feet: dict[int, str],
                  publish_period: float, *, force_scale_m_per_N: float = 1e-3,
                  prefix: str = "/overlay", style: ArrowStyle = ArrowStyle(),
-                 set_view: bool = True):
+                 set_view: bool = True, follow: bool | None = None,
+                 follow_paths: tuple[str, ...] = FOLLOW_PATHS):
         super().__init__()
         self._meshcat = meshcat
         # A model of our own: its context is ours to set, the plant's stays the plant's.
@@ -88,6 +103,8 @@ class ReplayOverlay(LeafSystem):
         self._prefix = prefix.rstrip("/")
         self._style = style
         self._set_view = set_view
+        self.follow = set_view if follow is None else bool(follow)
+        self._follow_paths = (*follow_paths, self._prefix)
         self.DeclareVectorInputPort("x", model.nq + model.nv)
         self.DeclareVectorInputPort("domain", 1)
         self.DeclareVectorInputPort("F_f", 3)
@@ -119,7 +136,8 @@ class ReplayOverlay(LeafSystem):
         return OverlayPose(contact=np.array([foot_x, 0.0, foot_z]), force_origin=origin,
                            force_world=force_world,
                            arrow_length_m=float(np.linalg.norm(force_world))
-                           * self.force_scale_m_per_N)
+                           * self.force_scale_m_per_N,
+                           hip_x=float(X_WS.translation()[0]))
 
     # --- Meshcat -----------------------------------------------------------
     def _setup(self, context) -> None:
@@ -148,6 +166,10 @@ class ReplayOverlay(LeafSystem):
         pose = self.pose(context)
         t = context.get_time()
         m, f = self._meshcat, self.force_path
+        if self.follow:
+            shift = RigidTransform([-pose.hip_x, 0.0, 0.0])
+            for path in self._follow_paths:
+                m.SetTransform(path, shift, t)
         m.SetTransform(self.contact_path, RigidTransform(pose.contact), t)
         length = pose.arrow_length_m
         visible = length >= MIN_ARROW_LENGTH_M
