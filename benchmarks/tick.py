@@ -24,7 +24,6 @@ from drake_prosthesis.control.prosthesis_controller import Diagnostics, Prosthes
 from drake_prosthesis.diagram import prosthesis_torque_limits
 from drake_prosthesis.estimation.force_estimator import residual_dynamics
 from drake_prosthesis.gait.gait_file import DEFAULT_GAIT_FILE, DomainGait, load_gait
-from drake_prosthesis.gait.outputs import output_terms
 from drake_prosthesis.hybrid_plant import PS
 from drake_prosthesis.model_generation import model_path
 from drake_prosthesis.params import load_model_params
@@ -37,66 +36,28 @@ from drake_prosthesis.subsystem import ProsthesisSubsystem, subsystem_state_from
 class RebuiltIDCLFQP(IDCLFQP):
     """IDCLFQP's matrices, but a new MathematicalProgram from scratch every tick.
 
-    The matrix assembly is copied from ``IDCLFQP.solve``; only the program differs:
-    new variables, AddQuadraticCost, AddLinearEqualityConstraint, AddLinearConstraint
-    and two AddBoundingBoxConstraint, then the same OsqpSolver and options.
+    The matrices come from ``IDCLFQP.assemble``; only the program differs: new
+    variables, AddQuadraticCost, AddLinearEqualityConstraint, AddLinearConstraint and
+    two AddBoundingBoxConstraint, then the same OsqpSolver and options.
     """
 
     def solve(self, q: np.ndarray, v: np.ndarray, gait: DomainGait, force: np.ndarray
               ) -> QPResult:
         nv, nu, nh = self.sizes
-        w = self.weights
-        out = output_terms(self.model, q, v, gait.outputs, gait.alpha, gait.stance_foot,
-                           gait.theta_plus, gait.theta_minus)
-        m = self.model
-        D, H = m.mass_matrix(), m.bias()
-        J_h = np.vstack([m.point_jacobian(c.frame, c.axes) for c in self.contacts])
-        Jdot_h_v = np.concatenate([m.point_bias_acceleration(c.frame, c.axes)
-                                   for c in self.contacts])
-        xi = np.concatenate([out.y, out.y_dot])
-        V, LfV, LgV = self.clf.V(xi), self.clf.LfV(xi), self.clf.LgV(xi)
-        nu_pd = self.clf.nu_pd(out.y, out.y_dot)
-
-        J_c = np.vstack([out.J, J_h])
-        r_c = np.concatenate([out.Jdot_v - nu_pd, Jdot_h_v])
-        n = nv + nu + nh + 1
-        Q = np.zeros((n, n))
-        Q[:nv, :nv] = 2.0 * J_c.T @ J_c
-        Q[np.diag_indices_from(Q)] += 2.0 * w.sigma
-        b = np.zeros(n)
-        b[:nv] = 2.0 * J_c.T @ r_c
-        b[-1] = w.rho
-        Aeq = np.zeros((nv, n))
-        Aeq[:, :nv] = D
-        Aeq[:, nv:nv + nu] = -self.model.B
-        Aeq[:, nv + nu:nv + nu + nh] = -J_h.T
-        bound = -self.clf.rate * V
-        Aclf = np.zeros((1, n))
-        Aclf[0, :nv] = LgV @ out.J
-        Aclf[0, -1] = -1.0
-        ub = bound - LfV - LgV @ out.Jdot_v
-
+        mats = self.assemble(q, v, gait, force)
         prog = MathematicalProgram()
         qdd = prog.NewContinuousVariables(nv, "qdd")
         u_var = prog.NewContinuousVariables(nu, "u_s")
         lam_var = prog.NewContinuousVariables(nh, "lambda_h")
         delta_var = prog.NewContinuousVariables(1, "delta")
         variables = np.concatenate([qdd, u_var, lam_var, delta_var])
-        prog.AddQuadraticCost(Q, b, variables, is_convex=True)
-        prog.AddLinearEqualityConstraint(Aeq, force - H, variables)
-        prog.AddLinearConstraint(Aclf, np.array([-np.inf]), np.array([ub]), variables)
+        prog.AddQuadraticCost(mats.Q, mats.b, variables, is_convex=True)
+        prog.AddLinearEqualityConstraint(mats.Aeq, mats.beq, variables)
+        prog.AddLinearConstraint(mats.Aclf, np.array([-np.inf]), np.array([mats.clf_ub]),
+                                 variables)
         prog.AddBoundingBoxConstraint(-self.u_max, self.u_max, u_var)
         prog.AddBoundingBoxConstraint(0.0, np.inf, delta_var)
-
-        t0 = time.perf_counter()
-        result = self.solver.Solve(prog, None, self.options)
-        solve_time = time.perf_counter() - t0
-        status = int(result.get_solver_details().status_val)
-        x = result.GetSolution(variables)
-        qdd_s, u = x[:nv], x[nv:nv + nu]
-        lam, delta = x[nv + nu:nv + nu + nh], float(x[-1])
-        Vdot = LfV + float(LgV @ (out.Jdot_v + out.J @ qdd_s))
-        return QPResult(u, lam, qdd_s, delta, V, Vdot, bound, status, solve_time, out, J_h)
+        return self.run_solver(prog, variables, mats)
 
 
 @dc.dataclass

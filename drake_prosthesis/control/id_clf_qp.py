@@ -60,6 +60,25 @@ class QPResult:
         return self.status == OSQP_SOLVED and bool(np.all(np.isfinite(self.u)))
 
 
+@dc.dataclass
+class QPMatrices:
+    """One tick's cost (½ΥᵀQΥ + bᵀΥ), dynamics equality, CLF row and the terms
+    they came from."""
+
+    Q: np.ndarray
+    b: np.ndarray
+    Aeq: np.ndarray
+    beq: np.ndarray
+    Aclf: np.ndarray
+    clf_ub: float
+    outputs: OutputTerms
+    J_h: np.ndarray
+    V: float
+    LfV: float
+    LgV: np.ndarray
+    bound: float
+
+
 class IDCLFQP:
     """The stance-phase ID-CLF-QP on the prosthesis subsystem model (ps domain)."""
 
@@ -103,9 +122,9 @@ class IDCLFQP:
         self._Aclf = np.zeros((1, n))
         self._Aclf[0, -1] = -1.0
 
-    def solve(self, q: np.ndarray, v: np.ndarray, gait: DomainGait, force: np.ndarray
-              ) -> QPResult:
-        """One tick: update the QP at (q̄, q̄̇) with the interaction term ``force``."""
+    def assemble(self, q: np.ndarray, v: np.ndarray, gait: DomainGait, force: np.ndarray
+                 ) -> QPMatrices:
+        """The tick's matrices of eq. 8-9 at (q̄, q̄̇), written into the held buffers."""
         nv, nu, nh = self.sizes
         w = self.weights
         out = output_terms(self.model, q, v, gait.outputs, gait.alpha, gait.stance_foot,
@@ -128,24 +147,37 @@ class IDCLFQP:
         b[:] = 0.0
         b[:nv] = 2.0 * J_c.T @ r_c
         b[-1] = w.rho
-        self.cost.evaluator().UpdateCoefficients(Q, b, is_convex=True)
-
         self._Aeq[:, :nv] = D
         self._Aeq[:, nv + nu:nv + nu + nh] = -J_h.T
-        self.dynamics.evaluator().UpdateCoefficients(self._Aeq, force - H)
-
         bound = -self.clf.rate * V
         self._Aclf[0, :nv] = LgV @ out.J
-        ub = bound - LfV - LgV @ out.Jdot_v
-        self.clf_constraint.evaluator().UpdateCoefficients(
-            self._Aclf, np.array([-np.inf]), np.array([ub]))
+        clf_ub = bound - LfV - LgV @ out.Jdot_v
+        return QPMatrices(Q, b, self._Aeq, force - H, self._Aclf, float(clf_ub), out, J_h,
+                          V, LfV, LgV, bound)
 
+    def solve(self, q: np.ndarray, v: np.ndarray, gait: DomainGait, force: np.ndarray
+              ) -> QPResult:
+        """One tick: update the QP's coefficients in place with the interaction term
+        ``force`` and solve."""
+        mats = self.assemble(q, v, gait, force)
+        self.cost.evaluator().UpdateCoefficients(mats.Q, mats.b, is_convex=True)
+        self.dynamics.evaluator().UpdateCoefficients(mats.Aeq, mats.beq)
+        self.clf_constraint.evaluator().UpdateCoefficients(
+            mats.Aclf, np.array([-np.inf]), np.array([mats.clf_ub]))
+        return self.run_solver(self.prog, self.vars, mats)
+
+    def run_solver(self, prog: MathematicalProgram, variables: np.ndarray,
+                   mats: QPMatrices) -> QPResult:
+        """OSQP on ``prog`` (variables ordered as Υ), and the result with V̇."""
+        nv, nu, nh = self.sizes
         t0 = time.perf_counter()
-        result = self.solver.Solve(self.prog, None, self.options)
+        result = self.solver.Solve(prog, None, self.options)
         solve_time = time.perf_counter() - t0
         status = int(result.get_solver_details().status_val)
-        x = result.GetSolution(self.vars)
+        x = result.GetSolution(variables)
         qdd, u = x[:nv], x[nv:nv + nu]
         lam, delta = x[nv + nu:nv + nu + nh], float(x[-1])
-        Vdot = LfV + float(LgV @ (out.Jdot_v + out.J @ qdd))
-        return QPResult(u, lam, qdd, delta, V, Vdot, bound, status, solve_time, out, J_h)
+        out = mats.outputs
+        Vdot = mats.LfV + float(mats.LgV @ (out.Jdot_v + out.J @ qdd))
+        return QPResult(u, lam, qdd, delta, mats.V, Vdot, mats.bound, status, solve_time, out,
+                        mats.J_h)
