@@ -95,8 +95,9 @@ def paper_hardware_claims(results: dict[str, SimulationResult], steps: int) -> l
                             ratio > 1.0))
     recovery = fest.get("stance_recovery_fraction_max")
     claims += [
-        Claim("id-clf-qp-fest knee error < 1 deg within this fraction of every stance",
-              recovery, recovery is not None and recovery < 1.0),
+        Claim("id-clf-qp-fest knee error < 1 deg within this fraction of every stance "
+              "that starts off the trajectory", recovery,
+              recovery is not None and recovery < 1.0 and fest["steps_completed"] >= steps),
         Claim("id-clf-qp-fest clf_condition_met_fraction >= 0.9",
               fest["clf_condition_met_fraction"], (fest["clf_condition_met_fraction"] or 0) >= 0.9),
         Claim("id-clf-qp-fest torque_limit_violations == 0", fest["torque_limit_violations"],

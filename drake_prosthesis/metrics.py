@@ -43,9 +43,10 @@ def closed_loop_clf_fraction(diag: np.ndarray, period_s: float) -> float | None:
 
 
 def stance_recovery(diag: np.ndarray, threshold_rad: float = math.radians(1.0)) -> dict:
-    """Per stance phase: the fraction of the stance elapsed before the knee error
-    first falls below ``threshold_rad`` (the paper's "recovers from this
-    disturbance"); 0 when the stance starts inside it, 1 when it never gets there.
+    """Per stance phase that starts off the trajectory (error ≥ ``threshold_rad``
+    after the first tick): the fraction of the stance elapsed before the knee
+    error first falls below the threshold (the paper's "recovers from this
+    disturbance"); 1 when it never gets there. Empty when no stance starts off.
     """
     domain = np.round(_field(diag, "domain"))
     y = np.abs(_field(diag, "y"))
@@ -53,16 +54,18 @@ def stance_recovery(diag: np.ndarray, threshold_rad: float = math.radians(1.0)) 
     edges = np.flatnonzero(np.diff(np.concatenate([[0], ps, [0]])))
     fractions = []
     for a, b in zip(edges[::2], edges[1::2], strict=True):
-        if b - a < 5:
+        if b - a < 5 or y[a + 1] < threshold_rad:
             continue
         inside = np.flatnonzero(y[a + 1:b] < threshold_rad)  # skip the fallback tick
         fractions.append(float(inside[0] + 1) / (b - a) if len(inside) else 1.0)
-    if not fractions:
-        return {}
-    return {"stance_recovery_fraction_median": float(np.median(fractions)),
-            "stance_recovery_fraction_max": float(np.max(fractions)),
-            "stance_start_error_deg_median": float(np.degrees(np.median(
-                [y[a + 1] for a in edges[::2] if a + 1 < len(y)])))}
+    starts = [y[a + 1] for a in edges[::2] if a + 1 < len(y)]
+    result = {"stance_start_error_deg_median":
+              float(np.degrees(np.median(starts))) if starts else None,
+              "stances_starting_off_trajectory": len(fractions)}
+    if fractions:
+        result["stance_recovery_fraction_median"] = float(np.median(fractions))
+        result["stance_recovery_fraction_max"] = float(np.max(fractions))
+    return result
 
 
 def controller_metrics(logs: dict[str, np.ndarray], steps: int, u_max: np.ndarray,
