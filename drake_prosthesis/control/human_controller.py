@@ -85,7 +85,7 @@ class HumanController(LeafSystem):
                ) -> tuple[np.ndarray, np.ndarray]:
         """u_r and the output errors y of the human's outputs."""
         m, g = self.model, self.gaits[domain]
-        out = output_terms(m, q, v, g.outputs, g.alpha, g.stance_foot, g.theta_plus,
+        out = output_terms(m, q, v, g.outputs, g.curves, g.stance_foot, g.theta_plus,
                            g.theta_minus)
         r = affine_in_torque(m, self.plant.constraints(domain, (0.0, 0.0)), q, v)
         qdd_per_u_r = r.A[:, self._r]

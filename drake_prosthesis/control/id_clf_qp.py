@@ -116,6 +116,7 @@ class IDCLFQP:
             self.options.SetOption(OsqpSolver.id(), key, value)
         # Constant blocks of the matrices, filled in place each tick.
         self._Q = np.zeros((n, n))
+        self._Q_regularization = 2.0 * self.weights.sigma * np.eye(n)
         self._b = np.zeros(n)
         self._Aeq = np.zeros((nv, n))
         self._Aeq[:, nv:nv + nu] = -self.model.B
@@ -127,7 +128,7 @@ class IDCLFQP:
         """The tick's matrices of eq. 8-9 at (q̄, q̄̇), written into the held buffers."""
         nv, nu, nh = self.sizes
         w = self.weights
-        out = output_terms(self.model, q, v, gait.outputs, gait.alpha, gait.stance_foot,
+        out = output_terms(self.model, q, v, gait.outputs, gait.curves, gait.stance_foot,
                            gait.theta_plus, gait.theta_minus)
         m = self.model
         D, H = m.mass_matrix(), m.bias()
@@ -141,9 +142,8 @@ class IDCLFQP:
         J_c = np.vstack([out.J, J_h])
         r_c = np.concatenate([out.Jdot_v - nu_pd, Jdot_h_v])
         Q, b = self._Q, self._b
-        Q[:] = 0.0
-        Q[:nv, :nv] = 2.0 * J_c.T @ J_c
-        Q[np.diag_indices_from(Q)] += 2.0 * w.sigma
+        Q[:] = self._Q_regularization
+        Q[:nv, :nv] += 2.0 * J_c.T @ J_c
         b[:] = 0.0
         b[:nv] = 2.0 * J_c.T @ r_c
         b[-1] = w.rho

@@ -45,7 +45,7 @@ class InteractionForceOracle(LeafSystem):
     def feedback_linearizing_torque(self, q, v, domain: int) -> tuple[np.ndarray, np.ndarray]:
         """u of all actuators with ÿ = ν for every output; and F_f of eq. 3 under it."""
         m, g = self.model, self.gaits[domain]
-        out = output_terms(m, q, v, g.outputs, g.alpha, g.stance_foot, g.theta_plus,
+        out = output_terms(m, q, v, g.outputs, g.curves, g.stance_foot, g.theta_plus,
                            g.theta_minus)
         r = affine_in_torque(m, self.plant.constraints(domain, (0.0, 0.0)), q, v)
         human = [i for i, j in enumerate(g.outputs) if not j.startswith("prosthesis_")]

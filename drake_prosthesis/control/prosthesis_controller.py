@@ -194,7 +194,7 @@ class ProsthesisController(LeafSystem):
 
     def _pd_stance(self, q, v, d) -> np.ndarray:
         g = self.gait_ps
-        out = output_terms(self.model, q, v, g.outputs, g.alpha, g.stance_foot, g.theta_plus,
+        out = output_terms(self.model, q, v, g.outputs, g.curves, g.stance_foot, g.theta_plus,
                            g.theta_minus)
         d.tau, d.y, d.y_dot, d.y_desired = out.tau, out.y[0], out.y_dot[0], out.y_desired[0]
         return pd_torque(out.y, out.y_dot, self.config.pd_kp, self.config.pd_kd)
@@ -224,7 +224,7 @@ class ProsthesisController(LeafSystem):
     def _swing(self, context, q, v, d) -> Command:
         tau, tau_dot = self.phase_port.Eval(context)
         g = self.gait_pns
-        y, y_dot, ydd_d = swing_outputs(q[self._q_idx], v[self._v_idx], g.alpha, tau, tau_dot)
+        y, y_dot, ydd_d = swing_outputs(q[self._q_idx], v[self._v_idx], g.curves, tau, tau_dot)
         d.tau, d.y, d.y_dot = tau, y[0], y_dot[0]
         d.y_desired = q[self._q_idx][0] - y[0]
         if self.config.swing == "pd":

@@ -2,15 +2,21 @@
 
 from __future__ import annotations
 
+from functools import lru_cache
 from math import comb
 
 import numpy as np
 
 
+@lru_cache(maxsize=32)
+def _binomials(degree: int) -> tuple[np.ndarray, np.ndarray]:
+    k = np.arange(degree + 1)
+    return np.array([comb(degree, int(i)) for i in k], dtype=float), k
+
+
 def bernstein(degree: int, s: float) -> np.ndarray:
     """The degree+1 Bernstein basis values at s."""
-    k = np.arange(degree + 1)
-    binom = np.array([comb(degree, int(i)) for i in k], dtype=float)
+    binom, k = _binomials(degree)
     return binom * s**k * (1.0 - s) ** (degree - k)
 
 
@@ -26,12 +32,26 @@ def bezier_derivative_coefficients(alpha: np.ndarray) -> np.ndarray:
     return (alpha.shape[1] - 1) * np.diff(alpha, axis=1)
 
 
-def bezier_with_derivatives(alpha: np.ndarray, s: float
+class BezierCurves:
+    """Bézier curves with their derivative coefficients computed once."""
+
+    def __init__(self, alpha: np.ndarray):
+        self.alpha = np.atleast_2d(np.asarray(alpha, dtype=float))
+        self.d1 = bezier_derivative_coefficients(self.alpha)
+        self.d2 = bezier_derivative_coefficients(self.d1)
+
+    def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """B(s), B'(s), B''(s)."""
+        return (self.alpha @ bernstein(self.alpha.shape[1] - 1, s),
+                self.d1 @ bernstein(self.d1.shape[1] - 1, s),
+                self.d2 @ bernstein(self.d2.shape[1] - 1, s))
+
+
+def bezier_with_derivatives(alpha: np.ndarray | BezierCurves, s: float
                             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """B(s), B'(s), B''(s)."""
-    d1 = bezier_derivative_coefficients(alpha)
-    d2 = bezier_derivative_coefficients(d1)
-    return bezier(alpha, s), bezier(d1, s), bezier(d2, s)
+    """B(s), B'(s), B''(s) of coefficients ``alpha`` (or of precomputed curves)."""
+    curves = alpha if isinstance(alpha, BezierCurves) else BezierCurves(alpha)
+    return curves.evaluate(s)
 
 
 def fit_bezier(s: np.ndarray, y: np.ndarray, degree: int,

@@ -14,6 +14,7 @@ import numpy as np
 from drake_prosthesis.config_io import dump_typed, load_typed
 from drake_prosthesis.errors import UserError
 from drake_prosthesis.files import write_text
+from drake_prosthesis.gait.bezier import BezierCurves
 
 PHASE_DEFINITION = (
     "theta = atan2(x_socket - x_sole, z_socket - z_sole) for the stance foot's sole and the "
@@ -40,6 +41,16 @@ class DomainGait:
     @property
     def alpha(self) -> np.ndarray:
         return np.array(self.bezier, dtype=float)
+
+    @property
+    def curves(self) -> BezierCurves:
+        """The Bézier curves of the outputs (coefficients and derivatives, built once)."""
+        key = tuple(map(tuple, self.bezier))
+        cached = self.__dict__.get("_curves")
+        if cached is None or cached[0] != key:
+            cached = (key, BezierCurves(np.array(self.bezier, dtype=float)))
+            self.__dict__["_curves"] = cached
+        return cached[1]
 
     def subset(self, joints: list[str]) -> "DomainGait":
         """The same domain with only the outputs of ``joints`` (e.g. the prosthesis's)."""

@@ -15,7 +15,7 @@ import dataclasses as dc
 
 import numpy as np
 
-from drake_prosthesis.gait.bezier import bezier_with_derivatives
+from drake_prosthesis.gait.bezier import BezierCurves, bezier_with_derivatives
 from drake_prosthesis.gait.phase_variable import phase
 from drake_prosthesis.planar_model import PlanarModel
 
@@ -34,9 +34,10 @@ class OutputTerms:
 
 
 def output_terms(model: PlanarModel, q: np.ndarray, v: np.ndarray, joints: list[str],
-                 alpha: np.ndarray, stance_sole: str, theta_plus: float,
+                 alpha: np.ndarray | BezierCurves, stance_sole: str, theta_plus: float,
                  theta_minus: float) -> OutputTerms:
-    """Outputs of the joints ``joints`` against Bézier coefficients ``alpha``."""
+    """Outputs of the joints ``joints`` against Bézier coefficients ``alpha`` (an
+    array, or ``BezierCurves`` with their derivatives precomputed)."""
     model.set_state(q, v)
     ph = phase(model, stance_sole, theta_plus, theta_minus, v)
     inside = 0.0 <= ph.tau <= 1.0
