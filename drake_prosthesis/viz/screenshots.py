@@ -1,7 +1,7 @@
 """Screenshots of replays and diagrams with headless Chromium (Chrome DevTools protocol).
 
     python -m drake_prosthesis.viz.screenshots replay out/replay.html docs/replay.png [--time 0.05]
-    python -m drake_prosthesis.viz.screenshots svg diagrams/passive.svg docs/diagram_passive.png
+    python -m drake_prosthesis.viz.screenshots svg diagrams/paper-sim.svg docs/diagram_paper_sim.png
 
 ``HeadlessChromium`` starts the system's Chromium (``/usr/bin/chromium``, or
 ``$CHROMIUM``) with a fresh profile and talks to it over the DevTools
