@@ -57,9 +57,8 @@ def torque_authority(config: ScenarioConfig, t: float, du: float = 1.0) -> Torqu
     u0 = built.controller.GetOutputPort("u_s").Eval(built.controller.GetMyContextFromRoot(root))
 
     def knee_accel(u_s: np.ndarray, u_r: np.ndarray) -> tuple[float, np.ndarray]:
-        u = np.zeros(len(plant._u_r_idx) + len(plant._u_s_idx))
-        u[plant._u_r_idx], u[plant._u_s_idx] = u_r, u_s
-        sol = solve_constrained(plant.model, plant.constraints(PS, anchor), q, v, u)
+        sol = solve_constrained(plant.model, plant.constraints(PS, anchor), q, v,
+                                plant.torque_vector(u_r, u_s))
         s = subsystem_state_from_full(plant.model, sub, q, v, sol.vdot)
         o = output_terms(sub, s.q, s.v, g.outputs, g.alpha, g.stance_foot, g.theta_plus,
                          g.theta_minus)

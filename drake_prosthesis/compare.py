@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from drake_prosthesis.control.prosthesis_controller import diagnostic
 from drake_prosthesis.files import write_json, write_npz, write_text
 from drake_prosthesis.scenarios import load_scenario
 from drake_prosthesis.simulation import SimulationResult, simulate
@@ -35,9 +36,8 @@ class Claim:
 def stance_torque_difference(a: SimulationResult, b: SimulationResult) -> float:
     """RMS of the stance-torque difference of two runs over their common stance
     ticks, relative to the RMS of ``a``'s stance torque ("very similar inputs")."""
-    from drake_prosthesis.metrics import _field
     ua, ub = a.logs["u_s"][:, 0], b.logs["u_s"][:, 0]
-    da, db = (np.round(_field(r.logs["diagnostics"], "domain")) for r in (a, b))
+    da, db = (np.round(diagnostic(r.logs["diagnostics"], "domain")) for r in (a, b))
     n = min(len(ua), len(ub))
     both = (da[:n] == 0) & (db[:n] == 0)
     if not both.any():
@@ -108,26 +108,6 @@ def paper_hardware_claims(results: dict[str, SimulationResult], steps: int) -> l
 
 
 CLAIMS = {"paper-sim": paper_sim_claims, "paper-hardware": paper_hardware_claims}
-
-
-def estimator_sweep(scenario: str, ns: list[int], steps: int | None, noise: bool,
-                    progress: bool = True) -> list[dict]:
-    """force_estimate_nrmse and rms_stance_knee_deg of id-clf-qp-fest for each N."""
-    from tqdm import tqdm
-
-    rows = []
-    for n in tqdm(ns, desc="estimator N", disable=not progress):
-        config = load_scenario(scenario, controller="id-clf-qp-fest", steps=steps)
-        config.prosthesis.estimator_n = n
-        if noise:
-            config.hardware.encoder_noise_rad = 2e-4
-            config.hardware.imu_pitch_noise_rad = 2e-3
-            config.hardware.imu_rate_noise_rad_s = 2e-2
-        s = simulate(config).summary
-        rows.append({"N": n, "steps_completed": s["steps_completed"], "fell": s["fell"],
-                     "force_estimate_nrmse": s.get("force_estimate_nrmse"),
-                     "rms_stance_knee_deg": s.get("rms_stance_knee_deg")})
-    return rows
 
 
 def format_table(summaries: dict[str, dict]) -> str:

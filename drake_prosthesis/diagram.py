@@ -106,13 +106,19 @@ def add_controllers(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: 
     exact-F_f oracle of ``id-clf-qp-ff`` needs) reads the plant's F_f instead.
     """
     sub_urdf = model_path(params, "prosthesis", config.model_config)
-    sub = [PlanarModel(sub_urdf) for _ in range(6)]  # one shared context per system
+
+    def full_model() -> PlanarModel:  # a context of its own for each system
+        return PlanarModel(plant.model.urdf)
+
+    def sub_model() -> PlanarModel:
+        return PlanarModel(sub_urdf)
+
     pc = config.prosthesis
-    ideal = IdealSensors(PlanarModel(plant.model.urdf), sub[0], gait)
+    ideal = IdealSensors(full_model(), sub_model(), gait)
     if config.sensors == "hardware":
         sensors = builder.AddNamedSystem("sensors", HardwareSensors(
-            PlanarModel(plant.model.urdf), sub[4], gait, config.hardware, params.prosthesis))
-        motor = builder.AddNamedSystem("motor_drive", MotorDrive(sub[5], params.prosthesis,
+            full_model(), sub_model(), gait, config.hardware, params.prosthesis))
+        motor = builder.AddNamedSystem("motor_drive", MotorDrive(sub_model(), params.prosthesis,
                                                                  config.hardware))
         # The truth tap reads the true state, not the sensors' estimate.
         truth_sensors = builder.AddNamedSystem("true_state", ideal)
@@ -120,13 +126,15 @@ def add_controllers(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: 
         sensors = truth_sensors = builder.AddNamedSystem("sensors", ideal)
         motor = None
     estimator = builder.AddNamedSystem(
-        "force_estimator", ForceEstimator(sub[1], pc.period_s, pc.estimator_n))
+        "force_estimator", ForceEstimator(sub_model(), pc.period_s, pc.estimator_n))
     make_controller = prosthesis_controller_factory or ProsthesisController
+    controller_model = sub_model()
     controller = builder.AddNamedSystem("prosthesis_controller", make_controller(
-        ProsthesisSubsystem(sub[2]), gait, prosthesis_torque_limits(params, sub[2]), pc))
+        ProsthesisSubsystem(controller_model), gait,
+        prosthesis_torque_limits(params, controller_model), pc))
     human = builder.AddNamedSystem("human_controller",
                                    HumanController(plant, gait, config.human))
-    truth = builder.AddNamedSystem("force_truth", ForceTruth(sub[3]))
+    truth = builder.AddNamedSystem("force_truth", ForceTruth(sub_model()))
 
     connect = builder.Connect
     for s in {sensors, truth_sensors}:

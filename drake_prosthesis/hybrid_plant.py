@@ -125,11 +125,14 @@ class HumanProsthesisPlant(LeafSystem):
         x = context.get_continuous_state_vector().CopyToVector()
         return x[: self.nq], x[self.nq:]
 
-    def actuation(self, context) -> np.ndarray:
+    def torque_vector(self, u_r: np.ndarray, u_s: np.ndarray) -> np.ndarray:
+        """u in the model's actuator order (the columns of B) from (u_r, u_s)."""
         u = np.zeros(len(self._u_r_idx) + len(self._u_s_idx))
-        u[self._u_r_idx] = self.u_r_port.Eval(context)
-        u[self._u_s_idx] = self.u_s_port.Eval(context)
+        u[self._u_r_idx], u[self._u_s_idx] = u_r, u_s
         return u
+
+    def actuation(self, context) -> np.ndarray:
+        return self.torque_vector(self.u_r_port.Eval(context), self.u_s_port.Eval(context))
 
     def constraints(self, domain: int, anchor) -> list:
         """The holonomic constraints of a domain: interface, then stance foot."""

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from drake_prosthesis.control.prosthesis_controller import Diagnostics
+from drake_prosthesis.control.prosthesis_controller import diagnostic as _field
 from drake_prosthesis.hybrid_plant import PNS, PS
 
 CLF_TOLERANCE = 1e-6
@@ -18,10 +18,6 @@ CLF_TOLERANCE = 1e-6
 
 def _rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(x)))) if len(x) else math.nan
-
-
-def _field(diag: np.ndarray, name: str) -> np.ndarray:
-    return diag[:, Diagnostics._fields.index(name)]
 
 
 def closed_loop_clf_fraction(diag: np.ndarray, period_s: float) -> float | None:

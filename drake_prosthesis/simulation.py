@@ -11,7 +11,7 @@ from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import EventStatus
 
-from drake_prosthesis.diagram import BuiltDiagram, build_diagram
+from drake_prosthesis.diagram import LOGGED_PORTS, BuiltDiagram, build_diagram
 from drake_prosthesis.errors import UserError
 from drake_prosthesis.gait.gait_file import Gait
 from drake_prosthesis.hybrid_plant import DOMAINS, PS, HumanProsthesisPlant
@@ -147,7 +147,6 @@ def _advance(simulator: Simulator, t_end: float, stop: dict, progress: bool) -> 
 
 
 def collect_logs(built: BuiltDiagram, root) -> dict[str, np.ndarray]:
-    from drake_prosthesis.diagram import LOGGED_PORTS
     logs = {}
     for name, logger in built.loggers.items():
         log = logger.FindLog(root)

@@ -104,8 +104,7 @@ def test_human_feedback_linearization_gives_the_commanded_output_acceleration(fu
         q, v = random_state(full_sim, seed)
         u_s = np.array([17.0])
         u_r, y = human.torque(q, v, u_s, PS)
-        u = np.zeros(4)
-        u[plant._u_r_idx], u[plant._u_s_idx] = u_r, u_s
+        u = plant.torque_vector(u_r, u_s)
         full_sim.set_state(q, v)
         anchor = full_sim.point_position("prosthesis_sole")
         sol = solve_constrained(full_sim, plant.constraints(PS, anchor), q, v, u)

@@ -46,6 +46,11 @@ Diagnostics = namedview("Diagnostics", [
     "qp_solve_us", "qp_solved", "qp_failed", "fallback", "u", "u_raw", "estimate_available"])
 
 
+def diagnostic(rows: np.ndarray, name: str) -> np.ndarray:
+    """One ``Diagnostics`` field over logged rows (ticks × fields)."""
+    return rows[:, Diagnostics._fields.index(name)]
+
+
 @dc.dataclass
 class Command:
     """One tick's result: torque, the QP's J̄_hᵀλ̄_h (for the estimator; zero

@@ -18,7 +18,7 @@ import collections
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from drake_prosthesis.planar_model import PlanarModel
 
@@ -67,11 +67,20 @@ class ForceEstimator(LeafSystem):
         self.JtL_port = self.DeclareVectorInputPort("Jh_T_lambda", nv)
         self.domain_port = self.DeclareVectorInputPort("domain", 1)
         self._history = self.DeclareAbstractState(AbstractValue.Make(_History(n_average)))
+        # 𝓕_{k−1}, computed once per tick and shared by the output and the update.
+        self._newest_cache = self.DeclareCacheEntry(
+            "newest residual (eq. 11)", ValueProducer(
+                allocate=lambda: AbstractValue.Make(None),
+                calc=lambda context, value: value.set_value(self._newest(context))))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, 0.0, self._update)
         self.DeclareVectorOutputPort("F_hat", nv, self._output)
 
-    def _newest(self, context, history: _History) -> np.ndarray | None:
+    def _history_of(self, context) -> _History:
+        return context.get_abstract_state(int(self._history)).get_value()
+
+    def _newest(self, context) -> np.ndarray | None:
         """𝓕_{k−1} from this tick's sample and the stored one (None if unavailable)."""
+        history = self._history_of(context)
         x = self.x_port.Eval(context)
         domain = self.domain_port.Eval(context)[0]
         if history.v is None or domain != history.domain:
@@ -82,21 +91,16 @@ class ForceEstimator(LeafSystem):
         return residual_dynamics(self.model, history.q, history.v, x[self.nq:], dt,
                                  self.u_port.Eval(context), self.JtL_port.Eval(context))
 
-    def _estimate(self, context) -> tuple[np.ndarray, _History]:
-        history = context.get_abstract_state(int(self._history)).get_value()
-        newest = self._newest(context, history)
-        residuals = list(history.residuals)
+    def _output(self, context, output: BasicVector) -> None:
+        residuals = list(self._history_of(context).residuals)
+        newest = self._newest_cache.Eval(context)
         if newest is not None:
             residuals = (residuals + [newest])[-self.n:]
-        estimate = np.mean(residuals, axis=0) if residuals else np.zeros(self.nv)
-        return estimate, newest
-
-    def _output(self, context, output: BasicVector) -> None:
-        output.SetFromVector(self._estimate(context)[0])
+        output.SetFromVector(np.mean(residuals, axis=0) if residuals else np.zeros(self.nv))
 
     def _update(self, context, state) -> None:
-        old = context.get_abstract_state(int(self._history)).get_value()
-        _, newest = self._estimate(context)
+        old = self._history_of(context)
+        newest = self._newest_cache.Eval(context)
         new = _History(self.n)
         x = self.x_port.Eval(context)
         domain = self.domain_port.Eval(context)[0]

@@ -7,7 +7,6 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import matplotlib
@@ -16,7 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from drake_prosthesis.control.prosthesis_controller import Diagnostics  # noqa: E402
+from drake_prosthesis.control.prosthesis_controller import diagnostic  # noqa: E402
 
 LABELS = {"pd": "PD", "id-clf-qp": "ID-CLF-QP", "id-clf-qp-ff": "ID-CLF-QP+$F_f$",
           "id-clf-qp-fest": r"ID-CLF-QP+$\mathcal{F}^{est}$"}
@@ -24,7 +23,7 @@ COMPONENTS = ("$x_B$", "$z_B$", r"$\theta_B$", r"$\theta_{pk}$")
 
 
 def _field(logs, name: str) -> np.ndarray:
-    return logs["diagnostics"][:, Diagnostics._fields.index(name)]
+    return diagnostic(logs["diagnostics"], name)
 
 
 def stance_segments(logs) -> list[slice]:
@@ -170,6 +169,3 @@ def comparison_figures(results: dict, out_dir: Path) -> list[Path]:
         paths += fig6_clf(results["id-clf-qp-fest"], out_dir)
     return paths
 
-
-def rms_deg(x: np.ndarray) -> float:
-    return math.degrees(float(np.sqrt(np.mean(np.square(x))))) if len(x) else math.nan

@@ -27,19 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from drake_prosthesis.errors import UserError
-
-
-@dc.dataclass
-class LoadedResult:
-    """A run read back from its saved log and summary (like ``SimulationResult``)."""
-
-    summary: dict
-    logs: dict[str, np.ndarray]
-    html: str | None = None
-
-    @property
-    def fell(self) -> bool:
-        return bool(self.summary.get("fell", False))
+from drake_prosthesis.simulation import SimulationResult
 
 
 @dc.dataclass
@@ -62,7 +50,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true")
 
 
-def load_results(log_dir: Path, scenario: str | None = None) -> dict[str, LoadedResult]:
+def load_results(log_dir: Path, scenario: str | None = None) -> dict[str, SimulationResult]:
     """The runs saved in ``log_dir`` (or ``log_dir/scenario``), keyed by controller,
     in the order of ``compare.VARIANTS`` first."""
     from drake_prosthesis.compare import VARIANTS
@@ -91,7 +79,7 @@ def load_results(log_dir: Path, scenario: str | None = None) -> dict[str, Loaded
         if missing:
             raise UserError(f"figures: {path} has no {', '.join(missing)} "
                             "(a controller's log is needed)")
-        results[name] = LoadedResult(summary, logs)
+        results[name] = SimulationResult(summary, logs)
     return results
 
 
