@@ -5,6 +5,8 @@
     drake-prosthesis diagram [--scenario NAME] [--out DIR]
     drake-prosthesis gait [--data FILE] [--out FILE] [--plot FILE]
     drake-prosthesis figures [--scenario NAME] [--log-dir DIR] [--out DIR] [--steps N]
+    drake-prosthesis sweep SPEC.yaml [--workers N | --scheduler ADDRESS] [--resume] [--out DIR]
+    drake-prosthesis sweep-report RESULTS [--out DIR]
 
 User errors (unknown scenario or controller, bad config or parameter file)
 print one line and exit with code 2; a run whose walker fell exits with 1
@@ -60,6 +62,13 @@ def _parser() -> argparse.ArgumentParser:
     from drake_prosthesis.gait.command import add_arguments as add_gait_arguments
     add_gait_arguments(sub.add_parser(
         "gait", help="optimize the human-like gait from motion capture and write the gait file"))
+
+    from drake_prosthesis.study.command import add_arguments as add_sweep_arguments
+    from drake_prosthesis.study.command import add_report_arguments
+    add_sweep_arguments(sub.add_parser(
+        "sweep", help="a virtual-subject study (subjects x controllers x seeds) on Dask"))
+    add_report_arguments(sub.add_parser(
+        "sweep-report", help="a study's plots and headline numbers from its results table"))
     return p
 
 
@@ -136,8 +145,20 @@ def _gait(args) -> int:
     return run(args)
 
 
+def _sweep(args) -> int:
+    from drake_prosthesis.study.command import run
+
+    return run(args)
+
+
+def _sweep_report(args) -> int:
+    from drake_prosthesis.study.command import run_report
+
+    return run_report(args)
+
+
 COMMANDS = {"simulate": _simulate, "compare": _compare, "models": _models, "diagram": _diagram,
-            "gait": _gait, "figures": _figures}
+            "gait": _gait, "figures": _figures, "sweep": _sweep, "sweep-report": _sweep_report}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,118 @@
+"""Per-subject gaits for a study: optimized once, cached by what they are made from.
+
+The motion-capture data (Winter's Table A.1) is one subject's; the default
+subject's gait (``models/gait/default.yaml``) was optimized to it as it is.
+Another subject walks the same angles with the data's stride length and
+stride time scaled from the default subject by dynamic similarity (Froude
+number kept): lengths with the leg length L, times with sqrt(L / g). Winter's
+fractions make L proportional to the height, so the factor is
+``height / DEFAULT_HEIGHT``; the mass changes the dynamics, not the targets.
+The step-length target needs no scaling: ``data_targets`` measures it on the
+subject's own model.
+
+A gait is cached under ``~/.cache/drake_prosthesis/gaits/<key>.yaml``, the key
+a hash of the subject's parameters, the gait options, the data file and
+``SCALING_VERSION``. A solve that does not converge, or whose gait fails the
+checks of ``gait.command.within_tolerance``, raises ``GaitFailed``: every run
+of that subject records it.
+"""
+
+import dataclasses as dc
+import hashlib
+import math
+import os
+from pathlib import Path
+
+from drake_prosthesis.config_io import dump_typed
+from drake_prosthesis.gait.gait_file import DEFAULT_GAIT_FILE
+from drake_prosthesis.params import ModelParams, SubjectParams
+
+#: Bump when the scaling of the data changes: it invalidates cached gaits.
+SCALING_VERSION = 1
+DEFAULT_HEIGHT_M = SubjectParams().height_m
+
+
+class GaitFailed(RuntimeError):
+    """The gait optimization found no valid gait for a subject."""
+
+
+def gait_cache_dir() -> Path:
+    """``$DRAKE_PROSTHESIS_GAIT_CACHE``, or ``~/.cache/drake_prosthesis/gaits``."""
+    env = os.environ.get("DRAKE_PROSTHESIS_GAIT_CACHE")
+    return Path(env) if env else Path.home() / ".cache" / "drake_prosthesis" / "gaits"
+
+
+def subject_params(height_m: float, mass_kg: float) -> ModelParams:
+    """The default model parameters with this subject's height and mass."""
+    return ModelParams(subject=SubjectParams(height_m=float(height_m), mass_kg=float(mass_kg)))
+
+
+def similarity_factor(height_m: float) -> float:
+    """Leg-length ratio of the subject to the default subject."""
+    return float(height_m) / DEFAULT_HEIGHT_M
+
+
+def scaled_human_gait(human, height_m: float):
+    """The data with stride length ∝ L and stride time ∝ sqrt(L) (Froude number kept)."""
+    k = similarity_factor(height_m)
+    if k == 1.0:
+        return human
+    return dc.replace(
+        human,
+        stride_time_s=human.stride_time_s * math.sqrt(k) if human.stride_time_s else None,
+        stride_length_m=human.stride_length_m * k if human.stride_length_m else None,
+        source=f"{human.source} (scaled x{k:.4g} in length, x{math.sqrt(k):.4g} in time)")
+
+
+def gait_key(params: ModelParams, options) -> str:
+    """Hash of everything the gait is made from."""
+    from drake_prosthesis.gait.mocap import default_marker_file
+
+    h = hashlib.sha1()
+    for part in (dump_typed(params), dump_typed(options), str(SCALING_VERSION)):
+        h.update(part.encode())
+    h.update(default_marker_file().read_bytes())
+    return h.hexdigest()[:16]
+
+
+def is_default(params: ModelParams, options) -> bool:
+    from drake_prosthesis.gait.optimization import GaitOptions
+
+    return params == ModelParams() and options == GaitOptions()
+
+
+def subject_gait(height_m: float, mass_kg: float, gait_config: str | None = None) -> str:
+    """Path of the subject's gait file: the committed one, a cached one, or a new solve.
+
+    ``gait_config``: a YAML file of ``GaitOptions`` fields (None: the defaults).
+    """
+    from drake_prosthesis.gait.command import load_options
+
+    options = load_options(Path(gait_config) if gait_config else None, None)
+    params = subject_params(height_m, mass_kg)
+    if is_default(params, options) and DEFAULT_GAIT_FILE.exists():
+        return str(DEFAULT_GAIT_FILE)
+    path = gait_cache_dir() / f"{gait_key(params, options)}.yaml"
+    if not path.exists():
+        _solve_into(path, params, options)
+    return str(path)
+
+
+def _solve_into(path: Path, params: ModelParams, options) -> None:
+    from drake_prosthesis.gait.command import within_tolerance
+    from drake_prosthesis.gait.gait_file import save_gait
+    from drake_prosthesis.gait.mocap import load_human_gait
+    from drake_prosthesis.gait.optimization import GaitProblem
+    from drake_prosthesis.gait.verification import check_gait
+
+    s = params.subject
+    human = scaled_human_gait(load_human_gait(), s.height_m)
+    sol = GaitProblem(human, dc.replace(options), params).solve()
+    who = f"gait for {s.height_m:.3f} m, {s.mass_kg:.1f} kg"
+    if not sol.success:
+        raise GaitFailed(f"{who}: {sol.solver} did not converge ({sol.status})")
+    failed = within_tolerance(check_gait(sol))
+    if failed:
+        raise GaitFailed(f"{who}: {sol.solver} reported {sol.status} but the gait fails: "
+                         f"{', '.join(failed)}")
+    save_gait(sol.gait, path)

@@ -1,0 +1,170 @@
+"""Runs a study on Dask: gaits first (one task per subject), then the runs that need them.
+
+``execute_run(run, gait_file)`` is a pure function of its arguments (plain,
+picklable values; the model and gait files it reads are caches keyed by their
+contents), so it can run on any worker of any ``dask.distributed`` cluster.
+``run_study`` submits one gait task per subject and one run task per run,
+each run depending on its subject's gait; as runs finish, their rows are
+appended to the results table (``table.ResultsTable``), a failed run (an
+exception, a dead worker, a gait that did not converge) as a row with its
+error. A resumed study skips the runs the table already holds.
+"""
+
+import dataclasses as dc
+import os
+import socket
+import sys
+import time
+import uuid
+from datetime import datetime, timezone
+from pathlib import Path
+
+from drake_prosthesis.study.spec import MODEL_ERROR_FIELDS, RunConfig, StudySpec, expand
+from drake_prosthesis.study.table import ResultsTable
+
+#: Exit code of a worker killed by the ``exit`` fault.
+FAULT_EXIT_CODE = 17
+
+
+def _now() -> str:
+    return datetime.now(timezone.utc).isoformat(timespec="milliseconds")
+
+
+def params_file(height_m: float, mass_kg: float) -> str:
+    """A parameter file for the subject (cached by its contents, written atomically)."""
+    import hashlib
+
+    from drake_prosthesis.config_io import dump_typed
+    from drake_prosthesis.files import write_text
+    from drake_prosthesis.study.gaits import gait_cache_dir, subject_params
+
+    text = dump_typed(subject_params(height_m, mass_kg))
+    key = hashlib.sha1(text.encode()).hexdigest()[:12]
+    path = gait_cache_dir().parent / "params" / f"{key}.yaml"
+    if not path.exists():
+        write_text(path, text)
+    return str(path)
+
+
+def scenario_for(run: RunConfig, gait_file: str):
+    """The run's ScenarioConfig: the named scenario with the run's subject, seed and errors."""
+    from drake_prosthesis.scenarios import load_scenario
+
+    config = load_scenario(run.scenario, run.scenario_config or None, run.controller, run.steps)
+    config.params_file = params_file(run.height_m, run.mass_kg)
+    config.gait_file = gait_file
+    config.hardware.seed = run.seed
+    if run.max_sim_time_s > 0:
+        config.max_sim_time_s = run.max_sim_time_s
+    if run.model_error != (1.0, 1.0, 1.0):
+        factors = dict(zip(MODEL_ERROR_FIELDS, run.model_error, strict=True))
+        config.model_error = dc.replace(config.model_error, **factors)
+    return config
+
+
+def inject_fault(run: RunConfig) -> None:
+    """The fault-injection knob of the tests: an exception, or the worker process dying."""
+    if run.fault == "raise":
+        raise RuntimeError(f"injected fault in run {run.run_id}")
+    if run.fault == "exit":
+        print(f"injected fault: run {run.run_id} kills its worker", file=sys.stderr, flush=True)
+        os._exit(FAULT_EXIT_CODE)
+
+
+def execute_run(run: RunConfig, gait_file: str) -> dict:
+    """Simulates one run; returns its row (the kept metrics and where and when it ran)."""
+    from drake_prosthesis.simulation import simulate
+
+    started, t0 = _now(), time.perf_counter()
+    inject_fault(run)
+    result = simulate(scenario_for(run, gait_file), progress=False)
+    row = base_row(run)
+    row.update({m: result.summary.get(m) for m in run.metrics})
+    row.update(status="ok", error="", gait_file=gait_file, started_utc=started,
+               finished_utc=_now(), run_wall_s=round(time.perf_counter() - t0, 3),
+               worker=f"{socket.gethostname()}:{os.getpid()}")
+    return row
+
+
+def base_row(run: RunConfig) -> dict:
+    row = {"run_id": run.run_id, "status": "", "error": "", "scenario": run.scenario,
+           "controller": run.controller, "height_m": run.height_m, "mass_kg": run.mass_kg,
+           "seed": run.seed, "steps_target": run.steps}
+    row.update(dict(zip(MODEL_ERROR_FIELDS, run.model_error, strict=True)))
+    return row
+
+
+def error_row(run: RunConfig, error: BaseException) -> dict:
+    row = base_row(run)
+    message = " ".join(f"{type(error).__name__}: {error}".split())
+    row.update(status="error", error=message, finished_utc=_now())
+    return row
+
+
+def columns(spec: StudySpec) -> list[str]:
+    dummy = expand(spec)[0]
+    return [*base_row(dummy), *spec.kept_metrics(), "gait_file", "started_utc",
+            "finished_utc", "run_wall_s", "worker"]
+
+
+@dc.dataclass
+class StudyOutcome:
+    total: int
+    skipped: int
+    executed: int
+    failed: int
+    wall_time_s: float
+    results: Path
+
+    @property
+    def runs_per_minute(self) -> float:
+        return 60.0 * self.executed / self.wall_time_s if self.wall_time_s > 0 else 0.0
+
+
+def pending_runs(spec: StudySpec, table: ResultsTable, retry_failed: bool) -> list[RunConfig]:
+    done = table.latest()
+    keep = {"ok"} if retry_failed else {"ok", "error"}
+    return [r for r in expand(spec) if done.get(r.run_id, {}).get("status") not in keep]
+
+
+def run_study(spec: StudySpec, table: ResultsTable, client, retry_failed: bool = False,
+              progress: bool = True) -> StudyOutcome:
+    """Submits the pending runs to ``client`` and appends their rows as they finish."""
+    from distributed import as_completed
+    from tqdm import tqdm
+
+    from drake_prosthesis.study.gaits import subject_gait
+
+    runs = pending_runs(spec, table, retry_failed)
+    total = len(expand(spec))
+    token = uuid.uuid4().hex[:8]
+    t0 = time.perf_counter()
+    gaits = {}
+    for s in dict.fromkeys(r.subject for r in runs):
+        gaits[s] = client.submit(subject_gait, *s, spec.gait_config or None,
+                                 key=f"gait-{s[0]:.3f}-{s[1]:.1f}-{token}", pure=False)
+    futures = {client.submit(execute_run, r, gaits[r.subject], key=f"run-{r.run_id}-{token}",
+                             pure=False): r for r in runs}
+    failed = 0
+    bar = tqdm(total=len(runs), unit="run", desc=spec.name, disable=not progress,
+               file=sys.stderr)
+    try:
+        for future in as_completed(futures):
+            row = _row_of(future, futures[future])
+            failed += row["status"] != "ok"
+            table.append(row)
+            bar.update(1)
+            bar.set_postfix(failed=failed)
+            future.release()
+    finally:
+        bar.close()
+        for future in futures:
+            future.cancel()
+    return StudyOutcome(total, total - len(runs), len(runs), failed,
+                        time.perf_counter() - t0, table.path)
+
+
+def _row_of(future, run: RunConfig) -> dict:
+    if future.status == "finished":
+        return future.result()
+    return error_row(run, future.exception())
