@@ -79,7 +79,7 @@ def _client(args):
         raise UserError(f"--workers must be at least 1, got {args.workers}")
     dask.config.set({"distributed.scheduler.allowed-failures": args.allowed_failures})
     cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
-                           dashboard_address=None)
+                           dashboard_address=":0")
     return Client(cluster), cluster
 
 

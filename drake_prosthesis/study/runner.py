@@ -4,7 +4,8 @@
 picklable values; the model and gait files it reads are caches keyed by their
 contents), so it can run on any worker of any ``dask.distributed`` cluster.
 ``run_study`` submits one gait task per subject and one run task per run,
-each run depending on its subject's gait; as runs finish, their rows are
+each run submitted when its subject's gait is done and a worker thread is
+free; as runs finish, their rows are
 appended to the results table (``table.ResultsTable``), a failed run (an
 exception, a dead worker, a gait that did not converge) as a row with its
 error. A resumed study skips the runs the table already holds.
@@ -24,8 +25,6 @@ from drake_prosthesis.study.table import ResultsTable
 
 #: Exit code of a worker killed by the ``exit`` fault.
 FAULT_EXIT_CODE = 17
-
-
 def _now() -> str:
     return datetime.now(timezone.utc).isoformat(timespec="milliseconds")
 
@@ -127,39 +126,98 @@ def pending_runs(spec: StudySpec, table: ResultsTable, retry_failed: bool) -> li
     return [r for r in expand(spec) if done.get(r.run_id, {}).get("status") not in keep]
 
 
+class _Feeder:
+    """Keeps as many tasks in the cluster as it has threads; the rest wait on the client.
+
+    Dask sends a task to a worker as soon as it is ready, so a worker holds
+    queued tasks besides the one it runs; a run that kills its worker would
+    take them with it (each marked KilledWorker). Submitting only when a thread
+    is free keeps one task per thread, and the scheduler gives it to the idle one.
+    A subject's runs are queued when its gait is done (ahead of other gaits).
+    """
+
+    def __init__(self, client, spec: StudySpec, runs: list[RunConfig]):
+        from collections import deque
+
+        from distributed import as_completed
+
+        self.client, self.token = client, uuid.uuid4().hex[:8]
+        self.gait_config = spec.gait_config or None
+        self.by_subject: dict[tuple[float, float], list[RunConfig]] = {}
+        for r in runs:
+            self.by_subject.setdefault(r.subject, []).append(r)
+        self.waiting = deque(("gait", s) for s in self.by_subject)
+        self.live: dict = {}
+        self.done = as_completed()
+
+    def fill(self) -> None:
+        threads = max(1, sum(self.client.nthreads().values()))
+        while self.waiting and len(self.live) < threads:
+            kind, item = self.waiting.popleft()
+            if kind == "gait":
+                future = self.client.submit(subject_gait_task, *item, self.gait_config,
+                                            key=f"gait-{item[0]:.3f}-{item[1]:.1f}-{self.token}",
+                                            pure=False)
+            else:
+                future = self.client.submit(execute_run, *item, pure=False,
+                                            key=f"run-{item[0].run_id}-{self.token}")
+            self.live[future] = (kind, item)
+            self.done.add(future)
+
+    def rows(self):
+        """Yields the row of every run as it finishes (a failed gait: all its runs)."""
+        self.fill()
+        while self.live:
+            future = next(self.done)
+            kind, item = self.live.pop(future)
+            if kind == "run":
+                yield _row_of(future, item[0])
+            elif future.status == "finished":
+                gait_file = future.result()
+                self.waiting.extendleft(("run", (r, gait_file))
+                                        for r in reversed(self.by_subject[item]))
+            else:
+                error = future.exception()
+                yield from (error_row(r, error) for r in self.by_subject[item])
+            future.release()
+            self.fill()
+
+    def cancel(self) -> None:
+        for future in self.live:
+            future.cancel()
+
+
+def subject_gait_task(height_m: float, mass_kg: float, gait_config: str | None) -> str:
+    from drake_prosthesis.study.gaits import subject_gait
+
+    return subject_gait(height_m, mass_kg, gait_config)
+
+
 def run_study(spec: StudySpec, table: ResultsTable, client, retry_failed: bool = False,
               progress: bool = True) -> StudyOutcome:
-    """Submits the pending runs to ``client`` and appends their rows as they finish."""
-    from distributed import as_completed
-    from tqdm import tqdm
+    """Runs the pending runs on ``client``'s cluster, appending their rows as they finish.
 
-    from drake_prosthesis.study.gaits import subject_gait
+    One gait task per subject goes first; its runs follow when it is done, with
+    its gait file (see ``_Feeder``).
+    """
+    from tqdm import tqdm
 
     runs = pending_runs(spec, table, retry_failed)
     total = len(expand(spec))
-    token = uuid.uuid4().hex[:8]
     t0 = time.perf_counter()
-    gaits = {}
-    for s in dict.fromkeys(r.subject for r in runs):
-        gaits[s] = client.submit(subject_gait, *s, spec.gait_config or None,
-                                 key=f"gait-{s[0]:.3f}-{s[1]:.1f}-{token}", pure=False)
-    futures = {client.submit(execute_run, r, gaits[r.subject], key=f"run-{r.run_id}-{token}",
-                             pure=False): r for r in runs}
-    failed = 0
+    feeder = _Feeder(client, spec, runs)
     bar = tqdm(total=len(runs), unit="run", desc=spec.name, disable=not progress,
                file=sys.stderr)
+    failed = 0
     try:
-        for future in as_completed(futures):
-            row = _row_of(future, futures[future])
+        for row in feeder.rows():
             failed += row["status"] != "ok"
             table.append(row)
             bar.update(1)
             bar.set_postfix(failed=failed)
-            future.release()
     finally:
         bar.close()
-        for future in futures:
-            future.cancel()
+        feeder.cancel()
     return StudyOutcome(total, total - len(runs), len(runs), failed,
                         time.perf_counter() - t0, table.path)
 
