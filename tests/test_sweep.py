@@ -164,6 +164,7 @@ def test_gait_targets_scale_by_dynamic_similarity():
     ("controllers: [pd, lqr]\n", "unknown controller 'lqr'"),
     ("metrics: [steps_walked]\n", "metrics: unknown 'steps_walked'"),
     ("faults: [{run_id: nope, kind: exit}]\n", "faults: no run 'nope'"),
+    ("scenario_config: nope.yaml\n", "scenario_config: file"),
 ])
 def test_bad_spec_is_one_line_exit_2(tmp_path, capsys, content, message):
     spec = tmp_path / "bad.yaml"

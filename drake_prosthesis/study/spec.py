@@ -17,6 +17,7 @@ made of its values (so a resumed study recognizes its finished runs).
 
 import dataclasses as dc
 import itertools
+from pathlib import Path
 
 import numpy as np
 
@@ -105,7 +106,9 @@ class InjectedFault:
 class StudySpec:
     name: str = "study"
     scenario: str = "paper-hardware"
-    #: YAML overriding fields of the scenario (as ``simulate --config``), "" = none.
+    #: YAML overriding fields of the scenario (as ``simulate --config``; e.g. the
+    #: hardware noise, which the seeds draw: paper-hardware has none), "" = none.
+    #: Relative to the spec's folder. Its params_file and gait_file are the study's.
     scenario_config: str = ""
     height_m: Axis = dc.field(default_factory=lambda: Axis(min=1.50, max=1.95, count=6))
     mass_kg: Axis = dc.field(default_factory=lambda: Axis(min=50.0, max=110.0, count=4))
@@ -114,7 +117,8 @@ class StudySpec:
     #: Seeds of the hardware noise (``hardware.seed``).
     seeds: list[int] = dc.field(default_factory=lambda: [0])
     model_error: ModelErrorAxes = dc.field(default_factory=ModelErrorAxes)
-    #: YAML of ``GaitOptions`` fields for the subjects' gait optimizations, "" = the defaults.
+    #: YAML of ``GaitOptions`` fields for the subjects' gait optimizations, "" = the
+    #: defaults (relative to the spec's folder).
     gait_config: str = ""
     #: Steps per run ("walked" = all of them) and the simulated-time cap (0 = the scenario's).
     steps: int = 20
@@ -186,12 +190,37 @@ def load_spec(path) -> StudySpec:
         if c not in valid:
             raise UserError(f"unknown controller '{c}' for scenario '{spec.scenario}' "
                             f"(valid: {', '.join(valid)})")
+    spec.scenario_config = _resolve(path, "scenario_config", spec.scenario_config)
+    spec.gait_config = _resolve(path, "gait_config", spec.gait_config)
+    _check_configs(spec)
     _check_model_error_supported(spec)
     runs = {r.run_id for r in expand(spec)}
     for fault in spec.faults:
         if fault.run_id not in runs:
             raise UserError(f"faults: no run '{fault.run_id}' in this study")
     return spec
+
+
+def _resolve(spec_path, name: str, value: str) -> str:
+    """A file named in the spec, relative to the spec's folder; "" stays ""."""
+    if not value:
+        return ""
+    path = Path(value)
+    if not path.is_absolute():
+        path = Path(spec_path).resolve().parent / path
+    if not path.is_file():
+        raise UserError(f"{name}: file {path} not found")
+    return str(path)
+
+
+def _check_configs(spec: StudySpec) -> None:
+    """Loads the scenario (per controller) and gait options once, for their errors."""
+    from drake_prosthesis.gait.command import load_options
+    from drake_prosthesis.scenarios import load_scenario
+
+    for c in spec.controllers:
+        load_scenario(spec.scenario, spec.scenario_config or None, c, spec.steps)
+    load_options(Path(spec.gait_config) if spec.gait_config else None, None)
 
 
 def _check_model_error_supported(spec: StudySpec) -> None:
