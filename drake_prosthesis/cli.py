@@ -5,6 +5,7 @@
     drake-prosthesis diagram [--scenario NAME] [--out DIR]
     drake-prosthesis gait [--data FILE] [--out FILE] [--plot FILE]
     drake-prosthesis figures [--scenario NAME] [--log-dir DIR] [--out DIR] [--steps N]
+    drake-prosthesis robustness [--scenario paper-hardware] [--steps 20] [--out DIR]
 
 User errors (unknown scenario or controller, bad config or parameter file)
 print one line and exit with code 2; a run whose walker fell exits with 1
@@ -57,6 +58,10 @@ def _parser() -> argparse.ArgumentParser:
     add_figures_arguments(sub.add_parser(
         "figures", help="the paper's Figs. 3, 4a, 4b, 5 and 6 from new runs or saved logs"))
 
+    from drake_prosthesis.robustness import add_arguments as add_robustness_arguments
+    add_robustness_arguments(sub.add_parser(
+        "robustness", help="stance controllers under model error, a push and sensor noise"))
+
     from drake_prosthesis.gait.command import add_arguments as add_gait_arguments
     add_gait_arguments(sub.add_parser(
         "gait", help="optimize the human-like gait from motion capture and write the gait file"))
@@ -64,20 +69,27 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _simulate(args) -> int:
-    from drake_prosthesis.files import write_json, write_npz, write_text
+    from drake_prosthesis.files import failed_path, write_json, write_npz, write_text
     from drake_prosthesis.report import format_summary
     from drake_prosthesis.scenarios import load_scenario
     from drake_prosthesis.simulation import simulate
 
     config = load_scenario(args.scenario, args.config, args.controller, args.steps)
     result = simulate(config, html=args.html is not None, progress=not args.no_progress)
+    # A run that failed keeps what it had, beside (not over) earlier outputs.
+    where = failed_path if result.failed else Path
+    written = []
     if args.summary:
-        write_json(args.summary, result.summary)
+        written.append(write_json(where(args.summary), result.summary))
     if args.log:
-        write_npz(args.log, result.logs)
+        written.append(write_npz(where(args.log), result.logs))
     if args.html and result.html:
-        write_text(args.html, result.html)
+        written.append(write_text(where(args.html), result.html))
     print(format_summary(result.summary))
+    if result.failed:
+        kept = f"; the run so far is in {', '.join(map(str, written))}" if written else ""
+        print(f"error: {result.summary['error']}{kept}", file=sys.stderr)
+        return 1
     if result.summary["interrupted"]:
         print("interrupted: the outputs hold the run up to the interruption", file=sys.stderr)
         return 130
@@ -136,8 +148,14 @@ def _gait(args) -> int:
     return run(args)
 
 
+def _robustness(args) -> int:
+    from drake_prosthesis.robustness import run
+
+    return run(args)
+
+
 COMMANDS = {"simulate": _simulate, "compare": _compare, "models": _models, "diagram": _diagram,
-            "gait": _gait, "figures": _figures}
+            "gait": _gait, "figures": _figures, "robustness": _robustness}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -30,6 +30,7 @@ from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 from drake_prosthesis.control.human_controller import HumanController
 from drake_prosthesis.control.interaction_force_oracle import InteractionForceOracle
 from drake_prosthesis.control.prosthesis_controller import ProsthesisController
+from drake_prosthesis.disturbance import PushConfig, TorsoPush
 from drake_prosthesis.estimation.force_estimator import ForceEstimator
 from drake_prosthesis.gait.gait_file import DEFAULT_GAIT_FILE, Gait, load_gait
 from drake_prosthesis.hardware.force_truth import ForceTruth
@@ -37,6 +38,7 @@ from drake_prosthesis.hardware.hardware_sensors import HardwareSensors
 from drake_prosthesis.hardware.ideal_sensors import IdealSensors
 from drake_prosthesis.hardware.motor import MotorDrive
 from drake_prosthesis.hybrid_plant import HumanProsthesisPlant
+from drake_prosthesis.model_error import true_plant_params
 from drake_prosthesis.model_generation import model_path
 from drake_prosthesis.params import ModelParams, load_model_params
 from drake_prosthesis.planar_model import PlanarModel
@@ -104,6 +106,8 @@ def add_controllers(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: 
     ``F_hat``, ``F_f``; outputs ``u_s``, ``Jh_T_lambda``, ``F_used``,
     ``diagnostics``). One without a RES-CLF (a ``clf`` attribute, which the
     exact-F_f oracle of ``id-clf-qp-ff`` needs) reads the plant's F_f instead.
+    The scenario's controller faults (missed ticks) act on the default
+    controller only; a controller of your own handles its own.
     """
     sub_urdf = model_path(params, "prosthesis", config.model_config)
 
@@ -117,7 +121,7 @@ def add_controllers(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: 
     ideal = IdealSensors(full_model(), sub_model(), gait)
     if config.sensors == "hardware":
         sensors = builder.AddNamedSystem("sensors", HardwareSensors(
-            full_model(), sub_model(), gait, config.hardware, params.prosthesis))
+            full_model(), sub_model(), gait, config.hardware, params.prosthesis, config.faults))
         motor = builder.AddNamedSystem("motor_drive", MotorDrive(sub_model(), params.prosthesis,
                                                                  config.hardware))
         # The truth tap reads the true state, not the sensors' estimate.
@@ -127,11 +131,12 @@ def add_controllers(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: 
         motor = None
     estimator = builder.AddNamedSystem(
         "force_estimator", ForceEstimator(sub_model(), pc.period_s, pc.estimator_n))
-    make_controller = prosthesis_controller_factory or ProsthesisController
     controller_model = sub_model()
-    controller = builder.AddNamedSystem("prosthesis_controller", make_controller(
-        ProsthesisSubsystem(controller_model), gait,
-        prosthesis_torque_limits(params, controller_model), pc))
+    args = (ProsthesisSubsystem(controller_model), gait,
+            prosthesis_torque_limits(params, controller_model), pc)
+    controller = builder.AddNamedSystem("prosthesis_controller", (
+        prosthesis_controller_factory(*args) if prosthesis_controller_factory
+        else ProsthesisController(*args, faults=config.faults)))
     human = builder.AddNamedSystem("human_controller",
                                    HumanController(plant, gait, config.human))
     truth = builder.AddNamedSystem("force_truth", ForceTruth(sub_model()))
@@ -171,6 +176,18 @@ def add_controllers(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: 
     return controller
 
 
+def add_push(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: Gait,
+             push: PushConfig) -> TorsoPush:
+    """The torso push, into the plant's ``external_force`` input."""
+    system = builder.AddNamedSystem("torso_push", TorsoPush(PlanarModel(plant.model.urdf),
+                                                            gait, push))
+    for port in ("x", "domain", "steps"):
+        builder.Connect(plant.GetOutputPort(port), system.GetInputPort(port))
+    builder.Connect(system.GetOutputPort("external_force"),
+                    plant.GetInputPort("external_force"))
+    return system
+
+
 def build_diagram(config: ScenarioConfig, meshcat: Meshcat | None = None,
                   prosthesis_controller_factory: Callable | None = None) -> BuiltDiagram:
     """The whole scenario: plant, controllers, geometry, loggers (and Meshcat).
@@ -180,7 +197,8 @@ def build_diagram(config: ScenarioConfig, meshcat: Meshcat | None = None,
     """
     builder = DiagramBuilder()
     params = load_model_params(config.params_file or None)
-    urdf = model_path(params, "human_prosthesis", config.model_config)
+    true_params = true_plant_params(params, config.model_error)
+    urdf = model_path(true_params, "human_prosthesis", config.model_config)
     plant = builder.AddNamedSystem("plant", HumanProsthesisPlant(PlanarModel(urdf), config.plant))
     gait, controller = None, None
     if config.controller == "zero-torque":
@@ -189,6 +207,8 @@ def build_diagram(config: ScenarioConfig, meshcat: Meshcat | None = None,
         gait = load_gait(config.gait_file or DEFAULT_GAIT_FILE)
         controller = add_controllers(builder, plant, gait, params, config,
                                      prosthesis_controller_factory)
+        if config.push.active:
+            add_push(builder, plant, gait, config.push)
 
     scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
     geometry = add_plant_geometry(builder, scene_graph, str(urdf))

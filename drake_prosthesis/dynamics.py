@@ -49,8 +49,9 @@ def dynamics_terms(model: PlanarModel, q: np.ndarray, v: np.ndarray) -> Dynamics
 
 def solve_constrained(model: PlanarModel, constraints: list[HolonomicConstraint],
                       q: np.ndarray, v: np.ndarray, u: np.ndarray,
-                      baumgarte_rate: float = 0.0) -> ConstrainedSolution:
-    """q̈ and λ_h from [D −J_hᵀ; J_h 0][q̈; λ_h] = [B u − H; −J̇_h q̇ − stab]."""
+                      baumgarte_rate: float = 0.0, external: np.ndarray | None = None
+                      ) -> ConstrainedSolution:
+    """q̈ and λ_h from [D −J_hᵀ; J_h 0][q̈; λ_h] = [B u − H + τ_ext; −J̇_h q̇ − stab]."""
     terms = dynamics_terms(model, q, v)
     c = stack(model, constraints, q, v)
     n, m = model.nv, c.J.shape[0]
@@ -62,7 +63,10 @@ def solve_constrained(model: PlanarModel, constraints: list[HolonomicConstraint]
     kkt[:n, :n] = terms.D
     kkt[:n, n:] = -c.J.T
     kkt[n:, :n] = c.J
-    sol = np.linalg.solve(kkt, np.concatenate([terms.B @ u - terms.H, rhs_c]))
+    generalized = terms.B @ u - terms.H
+    if external is not None:
+        generalized = generalized + external
+    sol = np.linalg.solve(kkt, np.concatenate([generalized, rhs_c]))
     return ConstrainedSolution(sol[:n], sol[n:], c)
 
 

@@ -15,9 +15,22 @@ def atomic_write_bytes(path: Path | str, data: bytes) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_bytes(data)
-    tmp.replace(path)
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
     return path
+
+
+def failed_path(path: Path | str) -> Path:
+    """Where a failed run's output goes instead of ``path``: ``name.failed.ext``,
+    so a failed run never replaces the output of an earlier one."""
+    path = Path(path)
+    return path.with_name(f"{path.stem}.failed{path.suffix}")
 
 
 def write_json(path: Path | str, obj: dict) -> Path:

@@ -72,7 +72,9 @@ class PlantConfig:
 class HumanProsthesisPlant(LeafSystem):
     """The two-domain hybrid plant of the full-order model.
 
-    Inputs: ``u_r`` (human torques, m_r) and ``u_s`` (prosthesis torques, m_s).
+    Inputs: ``u_r`` (human torques, m_r) and ``u_s`` (prosthesis torques, m_s);
+    optional ``external_force`` (a generalized force, nv: a disturbance such
+    as a push; zero when left unconnected).
     Outputs: ``x`` (q, q̇), ``q``, ``domain`` (0 = ps, 1 = pns), ``F_f``
     (interaction wrench F_x, F_z, M_y on the prosthesis at the socket, socket
     frame), ``lambda_g`` (ground force on the stance foot, world x, z),
@@ -96,6 +98,8 @@ class HumanProsthesisPlant(LeafSystem):
         self._xd = self.DeclareDiscreteState(len(HybridState._fields))
         self.u_r_port = self.DeclareVectorInputPort("u_r", len(self.human_actuators))
         self.u_s_port = self.DeclareVectorInputPort("u_s", len(self.prosthesis_actuators))
+        # Optional: a generalized force from a disturbance (zero when unconnected).
+        self.external_port = self.DeclareVectorInputPort("external_force", model.nv)
         self._solution = self.DeclareCacheEntry(
             "constrained dynamics (eq. 3)",
             ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._calc_solution))
@@ -159,8 +163,10 @@ class HumanProsthesisPlant(LeafSystem):
         q, v = self.qv(context)
         h = self.hybrid(context)
         constraints = self.constraints(int(h.domain), (h.stance_x, h.stance_z))
+        external = (self.external_port.Eval(context) if self.external_port.HasValue(context)
+                    else None)
         sol = solve_constrained(self.model, constraints, q, v, self.actuation(context),
-                                self.config.baumgarte_rate)
+                                self.config.baumgarte_rate, external)
         value.set_value(sol)
 
     def solution(self, context) -> ConstrainedSolution:

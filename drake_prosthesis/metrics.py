@@ -10,10 +10,15 @@ import math
 
 import numpy as np
 
+from drake_prosthesis.control.prosthesis_controller import UNMEASURED_FLAGS
 from drake_prosthesis.control.prosthesis_controller import diagnostic as _field
 from drake_prosthesis.hybrid_plant import PNS, PS
 
 CLF_TOLERANCE = 1e-6
+#: Fault responses listed with their times in the summary (Diagnostics flags).
+FAULT_EVENTS = ("sensor_invalid", "torque_zeroed", "missed_tick", "qp_failed", "fallback")
+#: At most this many timed fault events in a summary (the logs hold them all).
+MAX_FAULT_EVENTS = 500
 
 
 def _rms(x: np.ndarray) -> float:
@@ -64,14 +69,42 @@ def stance_recovery(diag: np.ndarray, threshold_rad: float = math.radians(1.0)) 
     return result
 
 
+def fault_metrics(diag: np.ndarray, t_ticks: np.ndarray, u_s: np.ndarray, period_s: float
+                  ) -> dict:
+    """Counts of the controller's fault responses, and each with its tick's time.
+
+    A tick log row at t holds the outputs of the update made at t − T (the
+    logger publishes before that instant's update), so an event's time is
+    its row's time minus one period.
+    """
+    counts = {f"{name}_ticks": int(np.nansum(_field(diag, name)))
+              for name in ("sensor_invalid", "torque_held", "torque_zeroed", "missed_tick")}
+    events = sorted((float(t_ticks[i]) - period_s, name) for name in FAULT_EVENTS
+                    for i in np.flatnonzero(_field(diag, name) > 0))
+    return {**counts,
+            "torque_nonfinite_ticks": int(np.sum(~np.isfinite(u_s).all(axis=1))),
+            "torque_max_abs_nm": float(np.max(np.abs(u_s))) if len(u_s) else 0.0,
+            "fault_events": [{"t": round(t, 6), "event": name}
+                             for t, name in events[:MAX_FAULT_EVENTS]],
+            "fault_events_total": len(events)}
+
+
+def measured_rows(diag: np.ndarray) -> np.ndarray:
+    """Ticks on which the controller used a measurement (no NaN reading, not missed)."""
+    flags = np.stack([_field(diag, name) for name in UNMEASURED_FLAGS])
+    return ~(flags > 0).any(axis=0)
+
+
 def controller_metrics(logs: dict[str, np.ndarray], steps: int, u_max: np.ndarray,
                        period_s: float, human_outputs: list[str]) -> dict:
-    """rms tracking, effort, CLF condition, QP statistics, force-estimate accuracy."""
+    """rms tracking, effort, CLF condition, QP statistics, force-estimate accuracy,
+    fault responses. Tracking is over the ticks with a measurement."""
     diag = logs["diagnostics"]
     if len(diag) == 0:
         return {}
+    measured = measured_rows(diag)
     domain = np.round(_field(diag, "domain"))
-    stance, swing = domain == PS, domain == PNS
+    stance, swing = (domain == PS) & measured, (domain == PNS) & measured
     y = _field(diag, "y")
     solved = _field(diag, "qp_solved") > 0
     clf_ticks = stance & solved
@@ -91,7 +124,7 @@ def controller_metrics(logs: dict[str, np.ndarray], steps: int, u_max: np.ndarra
         "clf_condition_met_fraction": (
             float(np.mean(vdot[clf_ticks] <= bound[clf_ticks] + CLF_TOLERANCE))
             if clf_ticks.any() else None),
-        "relaxation_max": float(_field(diag, "delta").max()),
+        "relaxation_max": float(_field(diag, "delta")[solved].max()) if solved.any() else 0.0,
         "qp_solves": int(solved.sum() + _field(diag, "qp_failed").sum()),
         "qp_failures": int(_field(diag, "qp_failed").sum()),
         "qp_solve_us_median": float(np.median(solve_us)) if len(solve_us) else None,
@@ -100,7 +133,8 @@ def controller_metrics(logs: dict[str, np.ndarray], steps: int, u_max: np.ndarra
                                        + np.sum(np.abs(u_s) > u_max * (1 + 1e-9))),
         "stance_ticks": int(stance.sum()),
         "clf_closed_loop_met_fraction": closed_loop_clf_fraction(diag, period_s),
-        **stance_recovery(diag),
+        **stance_recovery(diag[measured]),
+        **fault_metrics(diag, logs["t_ticks"], u_s, period_s),
     }
     estimated = logs["Jh_T_lambda"] + logs["F_used"]
     true = logs["force_truth.joint_space_force"]

@@ -11,9 +11,12 @@ from pathlib import Path
 from drake_prosthesis.config_io import load_typed, require_positive
 from drake_prosthesis.control.human_controller import HumanControlConfig
 from drake_prosthesis.control.prosthesis_controller import STANCE_LAWS, ProsthesisControlConfig
+from drake_prosthesis.disturbance import PushConfig
 from drake_prosthesis.errors import UserError
+from drake_prosthesis.faults import SENSOR_FAULTS, FaultConfig
 from drake_prosthesis.hardware.hardware_config import HardwareConfig
 from drake_prosthesis.hybrid_plant import PlantConfig
+from drake_prosthesis.model_error import ModelError
 
 
 @dc.dataclass
@@ -65,6 +68,13 @@ class ScenarioConfig:
     hardware: HardwareConfig = dc.field(default_factory=HardwareConfig)
     #: Model parameter file ("" = the defaults, models/params/default.yaml).
     params_file: str = ""
+    #: The true plant against the nominal model the prosthesis controller is
+    #: given (model-error studies); 1.0 everywhere = no model error.
+    model_error: ModelError = dc.field(default_factory=ModelError)
+    #: Faults injected into the sensors and the controller (``faults``).
+    faults: FaultConfig = dc.field(default_factory=FaultConfig)
+    #: A push on the torso in mid-stance (force 0 = none).
+    push: PushConfig = dc.field(default_factory=PushConfig)
     #: Model configuration: "sim" (ankles locked, point feet) or "full".
     model_config: str = "sim"
     plant: PlantConfig = dc.field(default_factory=PlantConfig)
@@ -87,6 +97,10 @@ class ScenarioConfig:
             raise UserError(f"{path}steps must be >= 0, got {self.steps}")
         require_positive(path, "max_sim_time_s", self.max_sim_time_s)
         require_positive(path, "log_period_s", self.log_period_s)
+        sensor_faults = self.faults.of_kinds(SENSOR_FAULTS)
+        if sensor_faults and self.sensors != "hardware":
+            raise UserError(f"{path}faults: '{sensor_faults[0].kind}' is a hardware sensor "
+                            "fault; it needs sensors: hardware")
 
 
 def _passive() -> ScenarioConfig:

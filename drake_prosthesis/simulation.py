@@ -34,6 +34,11 @@ class SimulationResult:
     def fell(self) -> bool:
         return bool(self.summary["fell"])
 
+    @property
+    def failed(self) -> bool:
+        """The run ended on an error inside the simulation (not a fall)."""
+        return bool(self.summary.get("error"))
+
 
 def gait_initial_state(plant: HumanProsthesisPlant, gait: Gait
                        ) -> tuple[np.ndarray, np.ndarray, int]:
@@ -119,6 +124,11 @@ def simulate(config: ScenarioConfig, *, html: bool = False, progress: bool = Fal
         html_text = meshcat.StaticHtml()
     logs = collect_logs(built, root)
     summary = summarize(config, plant, plant_context, logs, wall, stop["reason"], interrupted)
+    summary["error"] = stop.get("error")
+    if config.push.active:
+        push = built.diagram.GetSubsystemByName("torso_push")
+        t0 = push.start_time(push.GetMyContextFromRoot(root))
+        summary["push_start_s"] = t0 if t0 >= 0 else None
     if built.controller is not None:
         ctrl = built.controller
         summary.update(controller_metrics(
@@ -128,7 +138,11 @@ def simulate(config: ScenarioConfig, *, html: bool = False, progress: bool = Fal
 
 
 def _advance(simulator: Simulator, t_end: float, stop: dict, progress: bool) -> bool:
-    """Advances in slices (for the progress bar); returns True on Ctrl-C."""
+    """Advances in slices (for the progress bar); returns True on Ctrl-C.
+
+    An exception inside the simulation (a failing system) ends the run too:
+    ``stop`` gets reason "error" and the message, and the logs so far stay.
+    """
     from tqdm import tqdm
 
     bar = tqdm(total=round(t_end, 3), unit="sim s", disable=not progress, leave=False)
@@ -141,6 +155,10 @@ def _advance(simulator: Simulator, t_end: float, stop: dict, progress: bool) -> 
     except KeyboardInterrupt:
         stop["reason"] = "interrupted"
         return True
+    except Exception as e:  # noqa: BLE001 - any failure of a system ends the run cleanly
+        stop["reason"] = "error"
+        stop["error"] = (f"the simulation failed at t = {context.get_time():.4f} s: "
+                         f"{type(e).__name__}: {' '.join(str(e).split())}")
     finally:
         bar.close()
     return False

@@ -16,6 +16,7 @@ from conftest import random_state
 from drake_prosthesis.config_io import load_typed
 from drake_prosthesis.constraints import InterfaceConstraint, PointContact, stack
 from drake_prosthesis.errors import UserError
+from drake_prosthesis.faults import Fault, FaultConfig
 from drake_prosthesis.gait.gait_file import DomainGait, Gait
 from drake_prosthesis.hardware.base_kinematics import (
     flat_foot_pitch,
@@ -313,7 +314,8 @@ def _moving_state(full: PlanarModel) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _open_loop(full_sim: PlanarModel, sub_sim: PlanarModel, configs: list[HardwareConfig],
-               ticks: int, domain_switch_s: float | None = None) -> list[dict]:
+               ticks: int, domain_switch_s: float | None = None,
+               faults: FaultConfig | None = None) -> list[dict]:
     """Sensors fed x(t) = x₀ + t ẋ₀ and a domain 0 → 1 at ``domain_switch_s``; their
     outputs at each tick, one dict of arrays per config."""
     q, v = _moving_state(full_sim)
@@ -329,7 +331,7 @@ def _open_loop(full_sim: PlanarModel, sub_sim: PlanarModel, configs: list[Hardwa
     for config in configs:
         s = builder.AddSystem(HardwareSensors(PlanarModel(full_sim.urdf),
                                               PlanarModel(sub_sim.urdf), _gait(), config,
-                                              ProsthesisParams()))
+                                              ProsthesisParams(), faults))
         builder.Connect(x_source.get_output_port(), s.GetInputPort("x"))
         builder.Connect(d_source.get_output_port(), s.GetInputPort("domain"))
         systems.append(s)
@@ -495,3 +497,66 @@ def test_unphysical_hardware_config_is_a_one_line_error_naming_the_field(field, 
 def test_hardware_config_from_yaml_is_validated_on_load(text, field):
     with pytest.raises(UserError, match=field):
         load_typed(HardwareConfig, data=text)
+
+
+# --- sensor faults (issue 8) ---------------------------------------------------------------
+def _faulted(full_sim, sub_sim, fault: Fault, ticks: int = 8) -> tuple[dict, dict]:
+    """The same open-loop run without and with ``fault``: (clean, faulted) logs."""
+    config = HardwareConfig(encoder_counts_per_rev=FINE)
+    clean = _open_loop(full_sim, sub_sim, [config], ticks)[0]
+    faulted = _open_loop(full_sim, sub_sim, [config], ticks,
+                         faults=FaultConfig(events=[fault]))[0]
+    return clean, faulted
+
+
+def _knee(sub: PlanarModel) -> tuple[int, int]:
+    return sub.q_index("prosthesis_knee"), sub.nq + sub.v_index("prosthesis_knee")
+
+
+def test_nan_reading_shows_only_on_its_ticks_and_the_next_difference_spans_the_gap(
+        full_sim, sub_sim):
+    clean, bad = _faulted(full_sim, sub_sim, Fault("encoder-nan", 2 * T, 2 * T))
+    q_k, v_k = _knee(sub_sim)
+    assert np.isnan(bad["x_bar"][2:4]).all()  # the whole x̄: the base comes from the knee
+    np.testing.assert_array_equal(bad["x_bar"][:2], clean["x_bar"][:2])
+    # After the fault the angle is the true reading; the velocity differences it against
+    # the last good reading (tick 1) over 3 T: on a constant-velocity input, the same.
+    np.testing.assert_allclose(bad["x_bar"][4:, [q_k, v_k]], clean["x_bar"][4:, [q_k, v_k]],
+                               atol=1e-9)
+
+
+def test_stuck_reading_freezes_the_angle_and_reads_zero_velocity(full_sim, sub_sim):
+    clean, bad = _faulted(full_sim, sub_sim, Fault("encoder-stuck", 2 * T, 2 * T))
+    q_k, v_k = _knee(sub_sim)
+    assert clean["x_bar"][1, v_k] != 0.0
+    np.testing.assert_array_equal(bad["x_bar"][2:4, q_k], clean["x_bar"][1, q_k])
+    np.testing.assert_array_equal(bad["x_bar"][2:4, v_k], 0.0)
+    # The first reading after it jumps: the stuck ticks' motion arrives in one difference.
+    np.testing.assert_allclose(bad["x_bar"][4, v_k], 3 * clean["x_bar"][4, v_k], rtol=1e-6)
+    np.testing.assert_allclose(bad["x_bar"][5:, [q_k, v_k]], clean["x_bar"][5:, [q_k, v_k]],
+                               atol=1e-9)
+
+
+def test_dropped_reading_holds_angle_and_velocity_then_differences_over_the_gap(
+        full_sim, sub_sim):
+    clean, bad = _faulted(full_sim, sub_sim, Fault("encoder-dropped", 2 * T, 2 * T))
+    q_k, v_k = _knee(sub_sim)
+    np.testing.assert_array_equal(bad["x_bar"][2:4, q_k], clean["x_bar"][1, q_k])
+    np.testing.assert_array_equal(bad["x_bar"][2:4, v_k], clean["x_bar"][1, v_k])
+    # No spike: the next difference is over the three ticks since the last reading.
+    np.testing.assert_allclose(bad["x_bar"][4:, [q_k, v_k]], clean["x_bar"][4:, [q_k, v_k]],
+                               atol=1e-9)
+
+
+def test_imu_nan_makes_x_bar_nan_for_its_tick_only(full_sim, sub_sim):
+    clean, bad = _faulted(full_sim, sub_sim, Fault("imu-nan", 3 * T))
+    assert np.isnan(bad["x_bar"][3]).all()
+    finite = [k for k in range(len(bad["x_bar"])) if k != 3]
+    np.testing.assert_array_equal(bad["x_bar"][finite], clean["x_bar"][finite])
+
+
+def test_fault_window_is_start_to_start_plus_duration_or_one_tick():
+    f = Fault("missed-tick", 0.1, 0.0)
+    assert [f.active(t, T) for t in (0.095, 0.1, 0.105)] == [False, True, False]
+    f = Fault("missed-tick", 0.1, 0.012)
+    assert [f.active(t, T) for t in (0.1, 0.105, 0.11, 0.115)] == [True, True, True, False]

@@ -142,17 +142,22 @@ def test_diagram_cli_writes_dot(tmp_path):
 
 
 def test_same_config_gives_identical_logs():
-    """Determinism: two runs of one config produce bit-identical logs."""
+    """Determinism: two runs of one config (noise, a seed, a sensor fault) produce
+    bit-identical logs, every one of them; another seed does not."""
+    from drake_prosthesis.faults import Fault
     config = load_scenario("paper-hardware", controller="id-clf-qp-fest", steps=1)
     config.max_sim_time_s = 0.3
     config.hardware.encoder_noise_rad = 1e-3
+    config.hardware.imu_pitch_noise_rad = 1e-3
     config.hardware.seed = 7
+    config.faults.events = [Fault("encoder-dropped", 0.1, 0.01)]
     from drake_prosthesis.control.prosthesis_controller import Diagnostics
     timing = Diagnostics._fields.index("qp_solve_us")  # wall-clock, not state
 
     def logs(result):
-        return {"x": result.logs["x"], "u_s": result.logs["u_s"],
-                "diagnostics": np.delete(result.logs["diagnostics"], timing, axis=1)}
+        out = dict(result.logs)
+        out["diagnostics"] = np.delete(out["diagnostics"], timing, axis=1)
+        return out
 
     a, b = logs(simulate(config)), logs(simulate(config))
     for key in a:

@@ -30,6 +30,9 @@ from drake_prosthesis.gait.outputs import OutputTerms, output_terms
 from drake_prosthesis.subsystem import ProsthesisSubsystem
 
 OSQP_SOLVED = 1  # OSQP's status_val for "solved" ("solved inaccurate" also reports success)
+#: Status of a tick whose coefficients are not finite (a NaN force or state):
+#: not handed to OSQP (Drake refuses non-finite coefficients), not solved.
+NOT_FINITE = -100
 
 
 @dc.dataclass
@@ -77,6 +80,11 @@ class QPMatrices:
     LfV: float
     LgV: np.ndarray
     bound: float
+
+    @property
+    def finite(self) -> bool:
+        return all(np.all(np.isfinite(m)) for m in (self.Q, self.b, self.Aeq, self.beq,
+                                                     self.Aclf, self.clf_ub))
 
 
 class IDCLFQP:
@@ -160,11 +168,20 @@ class IDCLFQP:
         """One tick: update the QP's coefficients in place with the interaction term
         ``force`` and solve."""
         mats = self.assemble(q, v, gait, force)
+        if not mats.finite:
+            return self.not_solved(mats)
         self.cost.evaluator().UpdateCoefficients(mats.Q, mats.b, is_convex=True)
         self.dynamics.evaluator().UpdateCoefficients(mats.Aeq, mats.beq)
         self.clf_constraint.evaluator().UpdateCoefficients(
             mats.Aclf, np.array([-np.inf]), np.array([mats.clf_ub]))
         return self.run_solver(self.prog, self.vars, mats)
+
+    def not_solved(self, mats: QPMatrices) -> QPResult:
+        """The result of a tick that could not be posed: NaN torque, ``NOT_FINITE``."""
+        nv, nu, nh = self.sizes
+        nan = np.full(nu, np.nan)
+        return QPResult(nan, np.full(nh, np.nan), np.full(nv, np.nan), np.nan, mats.V, np.nan,
+                        mats.bound, NOT_FINITE, 0.0, mats.outputs, mats.J_h)
 
     def run_solver(self, prog: MathematicalProgram, variables: np.ndarray,
                    mats: QPMatrices) -> QPResult:

@@ -13,11 +13,17 @@ simulation — the plant's exact F_f.
 
 A QP that fails (or is only "solved inaccurate") never reaches the motor:
 that tick falls back to the PD law and is counted. Every torque is clipped
-to the motor limits.
+to the motor limits. Faults (``faults``): a measurement that is not finite
+(a NaN reading) holds the last torque for up to ``fault_hold_s``, then
+commands zero torque (a passive knee) until the sensors recover; a missed
+tick holds every output for another tick. Each is flagged in the tick's
+``Diagnostics`` (``sensor_invalid``, ``torque_held``, ``torque_zeroed``,
+``missed_tick``), so the summary counts them with their times.
 """
 
 
 import dataclasses as dc
+import math
 
 import numpy as np
 from pydrake.common.containers import namedview
@@ -32,6 +38,7 @@ from drake_prosthesis.control.joint_laws import (
 )
 from drake_prosthesis.control.res_clf import RESCLF
 from drake_prosthesis.errors import UserError
+from drake_prosthesis.faults import FaultConfig, InjectedSoftwareFault
 from drake_prosthesis.gait.gait_file import Gait
 from drake_prosthesis.gait.outputs import output_terms
 from drake_prosthesis.hybrid_plant import PS
@@ -43,7 +50,10 @@ SWING_FORCES = ("exact", "estimate", "none")
 
 Diagnostics = namedview("Diagnostics", [
     "domain", "tau", "y", "y_dot", "y_desired", "V", "Vdot", "bound", "delta", "qp_status",
-    "qp_solve_us", "qp_solved", "qp_failed", "fallback", "u", "u_raw", "estimate_available"])
+    "qp_solve_us", "qp_solved", "qp_failed", "fallback", "u", "u_raw", "estimate_available",
+    "sensor_invalid", "torque_held", "torque_zeroed", "missed_tick"])
+#: Diagnostics fields that flag a tick whose measurement the controller did not use.
+UNMEASURED_FLAGS = ("sensor_invalid", "missed_tick")
 
 
 def diagnostic(rows: np.ndarray, name: str) -> np.ndarray:
@@ -90,6 +100,9 @@ class ProsthesisControlConfig:
     swing_kd: float = 40.0
     #: Force estimator average length N (eq. 12).
     estimator_n: int = 1
+    #: On a measurement that is not finite, hold the last torque this long
+    #: (s), then command zero torque until the measurement recovers.
+    fault_hold_s: float = 0.02
 
     def validate(self, path: str) -> None:
         for name, valid in (("stance", STANCE_LAWS), ("swing", SWING_LAWS),
@@ -104,6 +117,9 @@ class ProsthesisControlConfig:
             raise UserError(f"{path}estimator_n must be >= 1, got {self.estimator_n}")
         if len(self.clf_q_diag) != 2 or min(self.clf_q_diag) <= 0:
             raise UserError(f"{path}clf_q_diag must be two positive numbers")
+        if not (self.fault_hold_s >= 0 and math.isfinite(self.fault_hold_s)):
+            raise UserError(f"{path}fault_hold_s must be a finite number >= 0, "
+                            f"got {self.fault_hold_s}")
 
     @property
     def period_s(self) -> float:
@@ -120,9 +136,10 @@ class ProsthesisController(LeafSystem):
     """
 
     def __init__(self, subsystem: ProsthesisSubsystem, gait: Gait, u_max: np.ndarray,
-                 config: ProsthesisControlConfig):
+                 config: ProsthesisControlConfig, faults: FaultConfig | None = None):
         super().__init__()
         self.sub, self.model, self.config = subsystem, subsystem.model, config
+        self.faults = faults or FaultConfig()
         self.gait_ps = gait.domain("ps").prosthesis_part()
         self.gait_pns = gait.domain("pns").prosthesis_part()
         self.u_max = np.asarray(u_max, float)
@@ -142,11 +159,12 @@ class ProsthesisController(LeafSystem):
         self.F_hat_port = self.DeclareVectorInputPort("F_hat", nv)
         self.F_f_port = self.DeclareVectorInputPort("F_f", 3)
         self._n_diag = len(Diagnostics._fields)
-        # Discrete state: [u_s | J̄_hᵀλ̄_h | F used | diagnostics | previous domain].
+        # Discrete state: [u_s | J̄_hᵀλ̄_h | F used | diagnostics | consecutive
+        # ticks with a non-finite measurement | previous domain].
         self._slices = {"u": slice(0, nu), "JtL": slice(nu, nu + nv),
                         "F": slice(nu + nv, nu + 2 * nv),
                         "diag": slice(nu + 2 * nv, nu + 2 * nv + self._n_diag)}
-        size = nu + 2 * nv + self._n_diag + 1
+        size = nu + 2 * nv + self._n_diag + 2
         initial = np.zeros(size)
         initial[-1] = -1.0
         self._state = self.DeclareDiscreteState(initial)
@@ -166,11 +184,23 @@ class ProsthesisController(LeafSystem):
 
     # --- the tick ------------------------------------------------------------
     def _update(self, context, discrete_state) -> None:
+        t, xd = context.get_time(), context.get_discrete_state(0).get_value()
+        if self.faults.active("software-exception", t, self.config.period_s):
+            raise InjectedSoftwareFault(f"injected software fault at t = {t:.3f} s")
+        if self.faults.active("missed-tick", t, self.config.period_s):
+            value = self._missed_tick(xd)
+        else:
+            value = self._tick(context, xd)
+        discrete_state.get_mutable_vector(0).SetFromVector(value)
+
+    def _tick(self, context, xd: np.ndarray) -> np.ndarray:
         x = self.x_port.Eval(context)
-        q, v = x[:self.nq], x[self.nq:]
         domain = int(round(self.domain_port.Eval(context)[0]))
-        previous = context.get_discrete_state(0).get_value()[-1]
+        if not np.all(np.isfinite(x)):
+            return self._invalid_measurement(xd, domain)
+        previous = xd[-1]
         first_tick = domain != int(previous)
+        q, v = x[:self.nq], x[self.nq:]
         d = Diagnostics(np.zeros(self._n_diag))
         d.domain = domain
         if domain == PS:
@@ -183,8 +213,35 @@ class ProsthesisController(LeafSystem):
             u, d.fallback = np.zeros(self.nu), 1.0
         u = np.clip(u, -self.u_max, self.u_max)
         d.u = u[0]
-        value = np.concatenate([u, cmd.JtL, cmd.force, d[:], [domain]])
-        discrete_state.get_mutable_vector(0).SetFromVector(value)
+        return np.concatenate([u, cmd.JtL, cmd.force, d[:], [0.0, domain]])
+
+    def _invalid_measurement(self, xd: np.ndarray, domain: int) -> np.ndarray:
+        """A NaN reading: hold the last torque for ``fault_hold_s``, then zero torque.
+
+        The previous domain is kept, so the first good tick after an impact
+        inside the fault still knows the estimator has nothing to go on.
+        """
+        count = xd[-2] + 1
+        hold = count * self.config.period_s <= self.config.fault_hold_s + 1e-12
+        u = xd[self._slices["u"]] if hold else np.zeros(self.nu)
+        d = Diagnostics(np.full(self._n_diag, np.nan))
+        for flag in ("qp_status", "qp_solve_us", "qp_solved", "qp_failed", "fallback", "V",
+                     "Vdot", "bound", "delta", "estimate_available", "missed_tick"):
+            setattr(d, flag, 0.0)
+        d.domain, d.sensor_invalid, d.u, d.u_raw = domain, 1.0, u[0], u[0]
+        d.torque_held, d.torque_zeroed = float(hold), float(not hold)
+        return np.concatenate([u, xd[self._slices["JtL"]], xd[self._slices["F"]], d[:],
+                               [count, xd[-1]]])
+
+    def _missed_tick(self, xd: np.ndarray) -> np.ndarray:
+        """The controller did not run: every output holds; only the flags change."""
+        value = xd.copy()
+        d = Diagnostics(value[self._slices["diag"]])
+        for flag in ("qp_solve_us", "qp_solved", "qp_failed", "fallback", "sensor_invalid",
+                     "torque_held", "torque_zeroed"):
+            setattr(d, flag, 0.0)
+        d.missed_tick = 1.0
+        return value
 
     def _force(self, context, q, v, which: str) -> np.ndarray:
         if which == "exact":

@@ -52,7 +52,9 @@ class ForceEstimator(LeafSystem):
     the one this tick's sample completes: the controller's update at tick k
     reads 𝓕^avg_{k−1}, as in eq. 9. A domain switch (an impact between
     ticks) clears the history: a velocity difference across an impact is not
-    an acceleration.
+    an acceleration. A measurement that is not finite (a sensor fault) is
+    skipped: the history holds, and the next good sample is differenced
+    against the last good one, over the time between them.
     """
 
     def __init__(self, model: PlanarModel, period_s: float, n_average: int):
@@ -83,7 +85,7 @@ class ForceEstimator(LeafSystem):
         history = self._history_of(context)
         x = self.x_port.Eval(context)
         domain = self.domain_port.Eval(context)[0]
-        if history.v is None or domain != history.domain:
+        if history.v is None or domain != history.domain or not np.all(np.isfinite(x)):
             return None
         dt = context.get_time() - history.t
         if dt <= 0.0:
@@ -99,10 +101,12 @@ class ForceEstimator(LeafSystem):
         output.SetFromVector(np.mean(residuals, axis=0) if residuals else np.zeros(self.nv))
 
     def _update(self, context, state) -> None:
+        x = self.x_port.Eval(context)
+        if not np.all(np.isfinite(x)):
+            return  # a faulty measurement: keep the history as it is
         old = self._history_of(context)
         newest = self._newest_cache.Eval(context)
         new = _History(self.n)
-        x = self.x_port.Eval(context)
         domain = self.domain_port.Eval(context)[0]
         if old.domain == domain:
             new.residuals.extend(old.residuals)

@@ -49,6 +49,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from drake_prosthesis.errors import UserError
+from drake_prosthesis.faults import FaultConfig
 from drake_prosthesis.gait.gait_file import Gait
 from drake_prosthesis.gait.phase_variable import phase
 from drake_prosthesis.hardware.base_kinematics import (
@@ -78,8 +79,10 @@ class Sample:
     """One tick's measurement, and what the next tick needs from it."""
 
     t: float
-    #: Encoder readings (counts) and the reported joint velocities (rad/s).
+    #: The last good encoder readings (counts), the times they were read,
+    #: and the reported joint velocities (rad/s).
     counts: np.ndarray
+    read_t: np.ndarray
     joint_velocity: np.ndarray
     #: Plant-domain samples of the last ticks, oldest first (the foot switch's line).
     switch: tuple[int, ...]
@@ -98,13 +101,14 @@ class HardwareSensors(LeafSystem):
     """
 
     def __init__(self, full: PlanarModel, sub: PlanarModel, gait: Gait, config: HardwareConfig,
-                 params: ProsthesisParams):
+                 params: ProsthesisParams, faults: FaultConfig | None = None):
         super().__init__()
         config.validate("hardware.")
         if config.base_pitch_from == "flat-foot" and not sub.has_joint("prosthesis_ankle"):
             raise UserError("hardware.base_pitch_from 'flat-foot' needs an ankle joint; this "
                             "prosthesis model has none (use 'imu')")
         self.full, self.sub, self.config = full, sub, config
+        self.faults = faults or FaultConfig()
         self.pns = gait.domain("pns")
         self.period = config.period_s
         self.joints = [j for j in PROSTHESIS_JOINTS if sub.has_joint(j)]
@@ -160,6 +164,49 @@ class HardwareSensors(LeafSystem):
         output.SetFromVector(self.sample(context).swing_phase)
 
     # --- one tick's measurement ------------------------------------------------
+    def _read_encoders(self, t: float, q_j: np.ndarray, v_j: np.ndarray, last: Sample | None
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """This tick's readings (last good counts, their times), angles and velocities.
+
+        The velocity is the difference of this reading and the last good one
+        over the time between them (a dropped reading's gap included). Faults
+        (``faults``): a NaN reading shows as NaN but is not kept as the last
+        good one; a stuck one repeats the last reading as if new; a dropped
+        one keeps the last reading and its time, and the velocity is held.
+        """
+        cfg = self.config
+        counts = encoder_counts(q_j, cfg.encoder_counts_per_rev, self.reductions)
+        read_t = np.full(len(self.joints), t)
+        if last is None:
+            previous = encoder_counts(q_j - self.period * v_j, cfg.encoder_counts_per_rev,
+                                      self.reductions)
+            previous_t = read_t - self.period
+        else:
+            previous, previous_t = last.counts, last.read_t
+        nan = np.zeros(len(self.joints), bool)
+        held = np.zeros(len(self.joints), bool)
+        for i, joint in enumerate(self.joints):
+            if self.faults.active("encoder-nan", t, self.period, joint):
+                nan[i] = True
+            elif last is not None and self.faults.active("encoder-stuck", t, self.period, joint):
+                counts[i] = previous[i]
+            elif last is not None and self.faults.active("encoder-dropped", t, self.period,
+                                                         joint):
+                counts[i], read_t[i], held[i] = previous[i], previous_t[i], True
+        counts = np.where(nan, previous, counts)
+        read_t = np.where(nan, previous_t, read_t)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            difference = (counts - previous) * self.resolution / (read_t - previous_t)
+        if cfg.velocity == "filtered" and last is not None:
+            joint_v = last.joint_velocity + self._alpha * (difference - last.joint_velocity)
+        else:
+            joint_v = difference
+        if last is not None:
+            joint_v = np.where(held, last.joint_velocity, joint_v)
+        angles = joint_angle(counts, cfg.encoder_counts_per_rev, self.reductions)
+        angles[nan] = joint_v[nan] = np.nan
+        return counts, read_t, angles, joint_v
+
     def noise(self, tick: int) -> np.ndarray:
         """Tick ``tick``'s draws: encoder angles (per joint), IMU pitch, IMU rate."""
         if not np.any(self._stds):
@@ -175,20 +222,8 @@ class HardwareSensors(LeafSystem):
         q, v = x[:self.full.nq], x[self.full.nq:]
         noise = self.noise(round(t * cfg.rate_hz))
 
-        # Encoders and the joint velocity.
-        q_j, v_j = q[self._q_idx], v[self._v_idx]
-        counts = encoder_counts(q_j + noise[:nj], cfg.encoder_counts_per_rev, self.reductions)
-        if last is None:
-            previous = encoder_counts(q_j - self.period * v_j + noise[:nj],
-                                      cfg.encoder_counts_per_rev, self.reductions)
-        else:
-            previous = last.counts
-        difference = (counts - previous) * self.resolution / self.period
-        if cfg.velocity == "filtered" and last is not None:
-            joint_v = last.joint_velocity + self._alpha * (difference - last.joint_velocity)
-        else:
-            joint_v = difference
-        angles = joint_angle(counts, cfg.encoder_counts_per_rev, self.reductions)
+        counts, read_t, angles, joint_v = self._read_encoders(
+            t, q[self._q_idx] + noise[:nj], v[self._v_idx], last)
 
         # Foot switch: the oldest of the last (delay + 1) samples.
         plant_domain = int(round(self.domain_port.Eval(context)[0]))
@@ -200,26 +235,41 @@ class HardwareSensors(LeafSystem):
         self.full.set_state(q, v)
         pitch = self.full.frame_pitch(SOCKET_FRAME) + noise[nj]
         pitch_rate = float(self.full.frame_twist_jacobian(SOCKET_FRAME)[2] @ v) + noise[nj + 1]
+        if self.faults.active("imu-nan", t, self.period):
+            pitch = pitch_rate = np.nan
         p = phase(self.full, self.pns.stance_foot, self.pns.theta_plus, self.pns.theta_minus, v)
 
-        # Base state by kinematics.
+        x_bar, held = self._base_state(domain, angles, joint_v, pitch, pitch_rate, last)
+        return Sample(t=t, counts=counts, read_t=read_t, joint_velocity=joint_v, switch=switch,
+                      held_base_xz=held, x_bar=x_bar, domain=domain,
+                      swing_phase=np.array([p.tau, p.tau_dot]))
+
+    def _base_state(self, domain: int, angles: np.ndarray, joint_v: np.ndarray, pitch: float,
+                    pitch_rate: float, last: Sample | None) -> tuple[np.ndarray, np.ndarray]:
+        """x̄ by kinematics, and the base x, z held for swing.
+
+        A reading that is not finite (a sensor fault) gives an x̄ of NaN, and
+        the held base position stays the last good one.
+        """
+        if not np.all(np.isfinite(np.concatenate([angles, joint_v, [pitch, pitch_rate]]))):
+            held = last.held_base_xz if last is not None else np.full(2, np.nan)
+            return np.full(self.sub.nq + self.sub.nv, np.nan), held
         if domain == PS:
-            if cfg.base_pitch_from == "flat-foot":
+            if self.config.base_pitch_from == "flat-foot":
                 pitch_b, rate_b = flat_foot_pitch(self.sub, self.joints, angles, joint_v)
             else:
                 pitch_b, rate_b = pitch, pitch_rate
             s = stance_base_state(self.sub, self.joints, angles, joint_v, pitch_b, rate_b)
             held = base_xz(self.sub, s)
         else:
-            if last is None:  # no stance estimate yet: the sole-at-origin frame stands in
+            if last is None or not np.all(np.isfinite(last.held_base_xz)):
+                # No stance estimate yet: the sole-at-origin frame stands in.
                 held = base_xz(self.sub, stance_base_state(self.sub, self.joints, angles,
                                                            joint_v, pitch, pitch_rate))
             else:
                 held = last.held_base_xz
             s = swing_base_state(self.sub, self.joints, angles, joint_v, pitch, pitch_rate, held)
-        return Sample(t=t, counts=counts, joint_velocity=joint_v, switch=switch,
-                      held_base_xz=held, x_bar=np.concatenate([s.q, s.v]), domain=domain,
-                      swing_phase=np.array([p.tau, p.tau_dot]))
+        return np.concatenate([s.q, s.v]), held
 
 
 class _NoSample:
