@@ -145,6 +145,23 @@ def test_default_study_and_runs_are_picklable():
     assert pickle.loads(pickle.dumps(runs[0])) == runs[0]
 
 
+def test_run_config_sets_subject_seed_and_model_error(tmp_path):
+    """The axes reach the run's ScenarioConfig (the true plant scaled, the controllers not)."""
+    from drake_prosthesis.params import load_model_params
+    from drake_prosthesis.study.runner import scenario_for
+
+    spec = tmp_path / "s.yaml"
+    spec.write_text("height_m: {values: [1.6]}\nmass_kg: {values: [60]}\nseeds: [3]\n"
+                    "controllers: [pd]\nmodel_error: {prosthesis_mass_scale: [1.0, 1.2]}\n")
+    runs = expand(load_spec(spec))
+    assert [r.model_error for r in runs] == [(1.0, 1.0, 1.0), (1.2, 1.0, 1.0)]
+    config = scenario_for(runs[1], "gait.yaml")
+    assert config.model_error.prosthesis_mass_scale == 1.2
+    assert (config.hardware.seed, config.gait_file, config.steps) == (3, "gait.yaml", 20)
+    subject = load_model_params(config.params_file).subject
+    assert (subject.height_m, subject.mass_kg) == (1.6, 60.0)
+
+
 def test_gait_targets_scale_by_dynamic_similarity():
     from drake_prosthesis.gait.mocap import load_human_gait
     from drake_prosthesis.study.gaits import scaled_human_gait
@@ -165,6 +182,8 @@ def test_gait_targets_scale_by_dynamic_similarity():
     ("metrics: [steps_walked]\n", "metrics: unknown 'steps_walked'"),
     ("faults: [{run_id: nope, kind: exit}]\n", "faults: no run 'nope'"),
     ("scenario_config: nope.yaml\n", "scenario_config: file"),
+    ("model_error: {prosthesis_mass_scale: [3.0]}\n",
+     "model_error.prosthesis_mass_scale = 3.0 is outside"),
 ])
 def test_bad_spec_is_one_line_exit_2(tmp_path, capsys, content, message):
     spec = tmp_path / "bad.yaml"

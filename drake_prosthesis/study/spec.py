@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_prosthesis.config_io import load_typed, require_positive
+from drake_prosthesis.config_io import load_typed, require_positive, validate_tree
 from drake_prosthesis.errors import UserError
 
 #: Summary values a study can keep (``simulation.simulate``'s scalar summary keys).
@@ -193,7 +193,6 @@ def load_spec(path) -> StudySpec:
     spec.scenario_config = _resolve(path, "scenario_config", spec.scenario_config)
     spec.gait_config = _resolve(path, "gait_config", spec.gait_config)
     _check_configs(spec)
-    _check_model_error_supported(spec)
     runs = {r.run_id for r in expand(spec)}
     for fault in spec.faults:
         if fault.run_id not in runs:
@@ -219,17 +218,11 @@ def _check_configs(spec: StudySpec) -> None:
     from drake_prosthesis.scenarios import load_scenario
 
     for c in spec.controllers:
-        load_scenario(spec.scenario, spec.scenario_config or None, c, spec.steps)
+        config = load_scenario(spec.scenario, spec.scenario_config or None, c, spec.steps)
+    for combination in spec.model_error.combinations():
+        factors = dict(zip(MODEL_ERROR_FIELDS, combination, strict=True))
+        validate_tree(dc.replace(config.model_error, **factors), "model_error.")
     load_options(Path(spec.gait_config) if spec.gait_config else None, None)
-
-
-def _check_model_error_supported(spec: StudySpec) -> None:
-    from drake_prosthesis.scenarios import ScenarioConfig
-
-    nominal = all(c == (1.0, 1.0, 1.0) for c in spec.model_error.combinations())
-    if not nominal and not hasattr(ScenarioConfig(), "model_error"):
-        raise UserError("model_error: factors other than 1.0 need ScenarioConfig.model_error, "
-                        "which this version of drake_prosthesis does not have yet")
 
 
 def expand(spec: StudySpec) -> list[RunConfig]:
