@@ -9,7 +9,8 @@ of ``--workers`` single-threaded worker processes, or on the cluster at
 ``--scheduler``; the rows stream into ``DIR/results.csv`` (default
 ``out/sweeps/<spec name>/``) beside a copy of the spec. ``--resume`` skips
 the runs the table holds (``--retry-failed``: except the failed ones).
-Exits 1 when a run failed, 2 on bad input. ``sweep-report`` writes the
+Exits 1 when a run failed, 2 on bad input, 130 on Ctrl-C (the table keeps
+what it had). ``sweep-report`` writes the
 study's plots and headline table (``study.report``).
 """
 
@@ -97,6 +98,10 @@ def run(args) -> int:
     try:
         workers = len(client.scheduler_info()["workers"])
         outcome = run_study(spec, table, client, args.retry_failed, not args.no_progress)
+    except KeyboardInterrupt:
+        print(f"interrupted: {table.path} keeps the {len(table.rows())} rows it had; "
+              "--resume continues the study", file=sys.stderr)
+        return 130
     finally:
         client.close()
         if cluster is not None:
