@@ -14,7 +14,8 @@ A gait is cached under ``~/.cache/drake_prosthesis/gaits/<key>.yaml``, the key
 a hash of the subject's parameters, the gait options, the data file and
 ``SCALING_VERSION``. A solve that does not converge, or whose gait fails the
 checks of ``gait.command.within_tolerance``, raises ``GaitFailed``: every run
-of that subject records it.
+of that subject records it. The failure is cached too (``<key>.failed``, the
+solve is deterministic), so a later study does not solve it again.
 """
 
 import dataclasses as dc
@@ -24,6 +25,7 @@ import os
 from pathlib import Path
 
 from drake_prosthesis.config_io import dump_typed
+from drake_prosthesis.files import write_text
 from drake_prosthesis.gait.gait_file import DEFAULT_GAIT_FILE
 from drake_prosthesis.params import ModelParams, SubjectParams
 
@@ -93,8 +95,15 @@ def subject_gait(height_m: float, mass_kg: float, gait_config: str | None = None
     if is_default(params, options) and DEFAULT_GAIT_FILE.exists():
         return str(DEFAULT_GAIT_FILE)
     path = gait_cache_dir() / f"{gait_key(params, options)}.yaml"
+    failed = path.with_suffix(".failed")
+    if failed.exists():
+        raise GaitFailed(f"{failed.read_text().strip()} (cached: delete {failed} to solve again)")
     if not path.exists():
-        _solve_into(path, params, options)
+        try:
+            _solve_into(path, params, options)
+        except GaitFailed as e:
+            write_text(failed, f"{e}\n")
+            raise
     return str(path)
 
 
