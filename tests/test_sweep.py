@@ -162,6 +162,17 @@ def test_run_config_sets_subject_seed_and_model_error(tmp_path):
     assert (subject.height_m, subject.mass_kg) == (1.6, 60.0)
 
 
+def test_failed_gait_is_cached_and_reported(tmp_path, monkeypatch):
+    from drake_prosthesis.gait.optimization import GaitOptions
+    from drake_prosthesis.study.gaits import GaitFailed, gait_key, subject_gait, subject_params
+
+    monkeypatch.setenv("DRAKE_PROSTHESIS_GAIT_CACHE", str(tmp_path))
+    key = gait_key(subject_params(1.6, 60.0), GaitOptions())
+    (tmp_path / f"{key}.failed").write_text("gait for 1.600 m, 60.0 kg: snopt did not converge\n")
+    with pytest.raises(GaitFailed, match="did not converge .cached: delete"):
+        subject_gait(1.6, 60.0)
+
+
 def test_gait_targets_scale_by_dynamic_similarity():
     from drake_prosthesis.gait.mocap import load_human_gait
     from drake_prosthesis.study.gaits import scaled_human_gait
