@@ -4,11 +4,11 @@
 picklable values; the model and gait files it reads are caches keyed by their
 contents), so it can run on any worker of any ``dask.distributed`` cluster.
 ``run_study`` submits one gait task per subject and one run task per run,
-each run submitted when its subject's gait is done and a worker thread is
-free; as runs finish, their rows are
-appended to the results table (``table.ResultsTable``), a failed run (an
-exception, a dead worker, a gait that did not converge) as a row with its
-error. A resumed study skips the runs the table already holds.
+each run when its subject's gait is done and a worker thread is free; as
+runs finish, their rows are appended to the results table
+(``table.ResultsTable``), a failed run (an exception, a dead worker, a gait
+that did not converge) as a row with its error. A resumed study skips the
+runs the table already holds.
 """
 
 import dataclasses as dc
@@ -20,11 +20,14 @@ import uuid
 from datetime import datetime, timezone
 from pathlib import Path
 
+from drake_prosthesis.study.gaits import subject_gait
 from drake_prosthesis.study.spec import MODEL_ERROR_FIELDS, RunConfig, StudySpec, expand
 from drake_prosthesis.study.table import ResultsTable
 
 #: Exit code of a worker killed by the ``exit`` fault.
 FAULT_EXIT_CODE = 17
+
+
 def _now() -> str:
     return datetime.now(timezone.utc).isoformat(timespec="milliseconds")
 
@@ -155,7 +158,7 @@ class _Feeder:
         while self.waiting and len(self.live) < threads:
             kind, item = self.waiting.popleft()
             if kind == "gait":
-                future = self.client.submit(subject_gait_task, *item, self.gait_config,
+                future = self.client.submit(subject_gait, *item, self.gait_config,
                                             key=f"gait-{item[0]:.3f}-{item[1]:.1f}-{self.token}",
                                             pure=False)
             else:
@@ -185,12 +188,6 @@ class _Feeder:
     def cancel(self) -> None:
         for future in self.live:
             future.cancel()
-
-
-def subject_gait_task(height_m: float, mass_kg: float, gait_config: str | None) -> str:
-    from drake_prosthesis.study.gaits import subject_gait
-
-    return subject_gait(height_m, mass_kg, gait_config)
 
 
 def run_study(spec: StudySpec, table: ResultsTable, client, retry_failed: bool = False,
