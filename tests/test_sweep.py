@@ -202,3 +202,15 @@ def test_bad_spec_is_one_line_exit_2(tmp_path, capsys, content, message):
     assert main(["sweep", str(spec), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1
+
+
+def test_existing_results_need_resume_and_retry_needs_resume(tmp_path, capsys):
+    spec = tmp_path / "tiny.yaml"
+    spec.write_text(TINY)
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "results.csv").write_text("run_id\n")
+    assert main(["sweep", str(spec), "--out", str(out)]) == 2
+    assert "pass --resume" in capsys.readouterr().err
+    assert main(["sweep", str(spec), "--out", str(out), "--retry-failed"]) == 2
+    assert "--retry-failed needs --resume" in capsys.readouterr().err
