@@ -16,7 +16,7 @@ from drake_prosthesis.hybrid_plant import PNS, PS
 
 CLF_TOLERANCE = 1e-6
 #: Fault responses listed with their times in the summary (Diagnostics flags).
-FAULT_EVENTS = ("sensor_invalid", "torque_zeroed", "missed_tick", "qp_failed", "fallback")
+FAULT_EVENTS = ("sensor_invalid", "torque_zeroed", "missed_tick", "qp_failed")
 #: At most this many timed fault events in a summary (the logs hold them all).
 MAX_FAULT_EVENTS = 500
 

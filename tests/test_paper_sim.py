@@ -67,6 +67,10 @@ def test_failed_qp_falls_back_to_pd_with_finite_limited_torque(tmp_path):
     assert s.summary["qp_failures"] > 0
     u = s.logs["u_s"][:, 0]
     assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= 120.0 + 1e-9)
+    # Each failure is listed with its tick's time (up to the summary's cap).
+    timed = [e["t"] for e in s.summary["fault_events"] if e["event"] == "qp_failed"]
+    assert len(timed) == min(s.summary["qp_failures"], len(s.summary["fault_events"]))
+    assert timed == sorted(timed) and 0.0 <= timed[0] <= s.summary["sim_time_s"]
 
 
 def test_unknown_controller_lists_the_valid_ones(capsys):
