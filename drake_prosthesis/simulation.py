@@ -149,9 +149,9 @@ def _advance(simulator: Simulator, t_end: float, stop: dict, progress: bool) -> 
     context = simulator.get_context()
     try:
         while context.get_time() < t_end and stop["reason"] == "time limit":
-            t0 = context.get_time()
-            simulator.AdvanceTo(min(t_end, t0 + 0.05))
-            bar.update(round(context.get_time() - t0, 6))
+            simulator.AdvanceTo(min(t_end, context.get_time() + 0.05))
+            bar.n = round(context.get_time(), 3)
+            bar.refresh()
     except KeyboardInterrupt:
         stop["reason"] = "interrupted"
         return True

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -372,12 +373,11 @@ def test_ctrl_c_keeps_the_run_so_far(tmp_path):
                             text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
     deadline = time.monotonic() + 120
     seen = ""
-    while time.monotonic() < deadline:   # wait for the progress bar to show simulated time
-        chunk = proc.stderr.read(200)
-        seen += chunk
-        if "sim s" in seen and "0.0/" not in seen.rsplit("\r", 1)[-1]:
+    while time.monotonic() < deadline and proc.poll() is None:
+        seen += proc.stderr.read(64)  # the progress bar: "... | 0.25/30.0 [..."
+        shown = re.findall(r"\| ([0-9.]+)/30\.0 \[", seen)
+        if shown and float(shown[-1]) >= 0.2:
             break
-    time.sleep(1.0)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err[-500:]
