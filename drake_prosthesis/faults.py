@@ -64,9 +64,6 @@ class Fault:
         end = self.start_s + max(self.duration_s, period_s)
         return self.start_s - 1e-9 <= t < end - 1e-9
 
-    def as_dict(self) -> dict:
-        return dc.asdict(self)
-
 
 @dc.dataclass
 class FaultConfig:

@@ -19,6 +19,7 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+from drake_prosthesis.config_io import validate_tree
 from drake_prosthesis.errors import UserError
 from drake_prosthesis.scenarios import CONTROLLERS, ScenarioConfig, load_scenario
 
@@ -28,6 +29,10 @@ PUSH = {"force_n": 100.0, "duration_s": 0.1, "step": 2, "at_phase": 0.5}
 #: The noise of the noise case (standard deviations): encoder 5e-4 rad at the
 #: joint (≈ 80 counts of the knee's 6.4e-6 rad), IMU pitch 2e-3 rad, rate 0.02 rad/s.
 NOISE = {"encoder_noise_rad": 5e-4, "imu_pitch_noise_rad": 2e-3, "imu_rate_noise_rad_s": 0.02}
+
+
+class _NotApplicable(Exception):
+    """A case that does not apply to the scenario (noise on ideal sensors)."""
 
 
 def _model_error(field: str, scale: float) -> Callable[[ScenarioConfig], None]:
@@ -44,10 +49,6 @@ def _noise(config: ScenarioConfig) -> None:
     if config.sensors != "hardware":
         raise _NotApplicable("encoder noise needs the hardware sensors")
     config.hardware = dc.replace(config.hardware, seed=1, **NOISE)
-
-
-class _NotApplicable(Exception):
-    """A case that does not apply to the scenario (noise on ideal sensors)."""
 
 
 CASES: dict[str, Callable[[ScenarioConfig], None]] = {
@@ -72,7 +73,6 @@ def case_config(scenario: str, case: str, controller: str, steps: int) -> Scenar
         CASES[case](config)
     except _NotApplicable:
         return None
-    from drake_prosthesis.config_io import validate_tree
     validate_tree(config)
     return config
 
