@@ -32,11 +32,10 @@ class InterfaceConstraint:
         return len(self.joints)
 
     def evaluate(self, model: PlanarModel, q: np.ndarray, v: np.ndarray):
-        idx = [model.v_index(j) for j in self.joints]
+        q_rows, v_rows = model.coordinate_indices(self.joints)
         J = np.zeros((self.size, model.nv))
-        J[np.arange(self.size), idx] = 1.0
-        qi = [model.q_index(j) for j in self.joints]
-        return q[qi], J, np.zeros(self.size)
+        J[np.arange(self.size), v_rows] = 1.0
+        return q[q_rows], J, np.zeros(self.size)
 
 
 @dc.dataclass(frozen=True)
@@ -53,11 +52,12 @@ class PointContact:
         return len(self.axes)
 
     def evaluate(self, model: PlanarModel, q: np.ndarray, v: np.ndarray):
-        p = model.point_position(self.frame)
+        p, J, Jdot_v = model.point_kinematics(self.frame)
+        h = p - np.asarray(self.anchor, dtype=float)
+        if self.axes == "xz":
+            return h, J, Jdot_v
         rows = ["xz".index(a) for a in self.axes]
-        h = p[rows] - np.asarray(self.anchor)[rows]
-        return h, model.point_jacobian(self.frame, self.axes), model.point_bias_acceleration(
-            self.frame, self.axes)
+        return h[rows], J[rows], Jdot_v[rows]
 
 
 @dc.dataclass(frozen=True)

@@ -88,7 +88,18 @@ class AffineResponse:
 
 def affine_in_torque(model: PlanarModel, constraints: list[HolonomicConstraint],
                      q: np.ndarray, v: np.ndarray) -> AffineResponse:
-    """The constrained accelerations and multipliers as affine functions of u."""
+    """The constrained accelerations and multipliers as affine functions of u.
+
+    Computed once per state and constraint set (the human controller and the F_f
+    oracle both need it at the same tick); the arrays are read-only.
+    """
+    model.set_state(q, v)
+    return model.memoized(("affine_in_torque", tuple(constraints)),
+                          lambda: _affine_in_torque(model, constraints, q, v))
+
+
+def _affine_in_torque(model: PlanarModel, constraints: list[HolonomicConstraint],
+                      q: np.ndarray, v: np.ndarray) -> AffineResponse:
     terms = dynamics_terms(model, q, v)
     c = stack(model, constraints, q, v)
     n, m = model.nv, c.J.shape[0]
@@ -101,4 +112,5 @@ def affine_in_torque(model: PlanarModel, constraints: list[HolonomicConstraint],
     rhs[:n, -1] = -terms.H
     rhs[n:, -1] = -c.Jdot_v
     sol = np.linalg.solve(kkt, rhs)
+    sol.flags.writeable = False  # shared by the callers at this state
     return AffineResponse(sol[:n, :-1], sol[:n, -1], sol[n:, :-1], sol[n:, -1], c)

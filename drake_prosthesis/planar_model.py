@@ -3,11 +3,19 @@
 The plant is the model the dynamics are read from; it is never stepped.
 ``PlanarModel`` keeps one plant context, created once and set to each
 query's state, and looks coordinates, actuators and points up by name.
+
+Every state-dependent quantity (D, H, a point's position, Jacobian and bias)
+is computed by Drake at most once per state: ``set_state`` to a new state
+clears a small memo, so the phase variable, the stance-foot constraint, the
+human controller and the oracle that ask for the same sole Jacobian at the
+same state share one Drake call. Memoized arrays are returned read-only.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Hashable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from pydrake.multibody.parsing import Parser
@@ -19,7 +27,23 @@ XZ = [0, 2]
 #: Row of a 3-D angular vector for pitch.
 PITCH = 1
 
-_AXIS_ROW = {"x": 0, "z": 2}
+
+#: A frame's origin (a constant offset for Drake's point queries).
+_ORIGIN = np.zeros(3)
+_ORIGIN.flags.writeable = False
+
+
+def _read_only(value):
+    """``value`` (an array, or a tuple of them) with its arrays made read-only."""
+    for item in value if isinstance(value, tuple) else (value,):
+        if isinstance(item, np.ndarray):
+            item.flags.writeable = False
+    return value
+
+
+def _xz_rows(axes: str) -> list[int]:
+    """Rows of an (x, z) vector for world ``axes`` ("xz" → [0, 1], "z" → [1])."""
+    return ["xz".index(a) for a in axes]
 
 
 class PlanarModel:
@@ -38,8 +62,11 @@ class PlanarModel:
         self._q = np.full(self.nq, np.nan)
         self._v = np.full(self.nv, np.nan)
         self._frames: dict = {}
+        self._memo: dict[Hashable, Any] = {}
+        self._state_key: tuple[bytes, bytes] | None = None
         self._q_index: dict[str, int] = {}
         self._v_index: dict[str, int] = {}
+        self._indices: dict[tuple[str, ...], tuple[np.ndarray, np.ndarray]] = {}
 
     # --- names -------------------------------------------------------------
     def has_joint(self, name: str) -> bool:
@@ -56,6 +83,13 @@ class PlanarModel:
         if joint not in self._v_index:
             self._v_index[joint] = self.plant.GetJointByName(joint).velocity_start()
         return self._v_index[joint]
+
+    def coordinate_indices(self, joints: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """The position and velocity indices of ``joints`` (looked up once)."""
+        if joints not in self._indices:
+            self._indices[joints] = (np.array([self.q_index(j) for j in joints], dtype=int),
+                                     np.array([self.v_index(j) for j in joints], dtype=int))
+        return self._indices[joints]
 
     def joint_names(self) -> list[str]:
         """Names of the joints with a coordinate, in coordinate order."""
@@ -76,21 +110,43 @@ class PlanarModel:
     # --- state -------------------------------------------------------------
     def set_state(self, q: np.ndarray, v: np.ndarray) -> None:
         """Sets the shared plant context; a no-op when the state is unchanged."""
-        if not (np.array_equal(q, self._q) and np.array_equal(v, self._v)):
-            self._q = np.array(q, dtype=float)
-            self._v = np.array(v, dtype=float)
+        q = np.asarray(q, dtype=float)
+        v = np.asarray(v, dtype=float)
+        key = (q.tobytes(), v.tobytes())  # exact comparison, cheaper than array_equal
+        if key != self._state_key:
+            self._state_key = key
+            self._q, self._v = q.copy(), v.copy()
             self.plant.SetPositions(self.context, self._q)
             self.plant.SetVelocities(self.context, self._v)
+            self._memo.clear()
+
+    def invalidate(self) -> None:
+        """Forgets the state; call after writing ``self.context`` directly."""
+        self._state_key = None
+        self._memo.clear()
+
+    def memoized(self, key: Hashable, compute: Callable[[], Any]) -> Any:
+        """``compute()`` at the current state, computed once until the state changes.
+
+        Arrays (also inside a tuple) are made read-only, so that a caller cannot
+        alter what the next caller at the same state receives.
+        """
+        try:
+            return self._memo[key]
+        except KeyError:
+            value = self._memo[key] = _read_only(compute())
+            return value
 
     # --- dynamics terms (paper eq. 1) ----------------------------------------
     def mass_matrix(self) -> np.ndarray:
-        """D(q)."""
-        return self.plant.CalcMassMatrix(self.context)
+        """D(q) (read-only)."""
+        return self.memoized("D", lambda: self.plant.CalcMassMatrix(self.context))
 
     def bias(self) -> np.ndarray:
-        """H(q, q̇): Coriolis, centrifugal and gravity terms, D q̈ + H = B u + ..."""
-        return (self.plant.CalcBiasTerm(self.context)
-                - self.plant.CalcGravityGeneralizedForces(self.context))
+        """H(q, q̇): Coriolis, centrifugal and gravity terms, D q̈ + H = B u + ...
+        (read-only)."""
+        return self.memoized("H", lambda: self.plant.CalcBiasTerm(self.context)
+                             - self.plant.CalcGravityGeneralizedForces(self.context))
 
     def energy(self) -> float:
         return (self.plant.CalcKineticEnergy(self.context)
@@ -100,25 +156,42 @@ class PlanarModel:
         return self.plant.CalcKineticEnergy(self.context)
 
     # --- points ------------------------------------------------------------
-    def point_position(self, frame: str, offset=(0.0, 0.0, 0.0)) -> np.ndarray:
-        """(x, z) of a point fixed in ``frame``, in the world."""
-        p = self.plant.CalcPointsPositions(self.context, self.frame(frame),
-                                           np.asarray(offset, float), self.world)
-        return p[XZ, 0]
+    def point_position(self, frame: str, offset=None) -> np.ndarray:
+        """(x, z) of a point fixed in ``frame`` (its origin, or ``offset`` in it), in
+        the world."""
+        if offset is not None:
+            return self.plant.CalcPointsPositions(self.context, self.frame(frame),
+                                                  np.asarray(offset, float), self.world)[XZ, 0]
+        kinematics = self._memo.get(("kinematics", frame))
+        if kinematics is not None:
+            return kinematics[0].copy()
+        return self.memoized(("p", frame), lambda: self.plant.CalcPointsPositions(
+            self.context, self.frame(frame), _ORIGIN, self.world)[::2, 0]).copy()
+
+    def point_kinematics(self, frame: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(x, z), the rows x, z of ∂p/∂q̇ and J̇ q̇ of the frame origin, in the world.
+
+        One memo entry for the three (read-only; computed once per state): the
+        phase variable, the stance-foot constraint and J̄_h all need them.
+        """
+        key = ("kinematics", frame)
+        if key not in self._memo:
+            F, c, W = self.frame(frame), self.context, self.world
+            p = self.plant.CalcPointsPositions(c, F, _ORIGIN, W)
+            J = self.plant.CalcJacobianTranslationalVelocity(c, JacobianWrtVariable.kV, F,
+                                                             _ORIGIN, W, W)
+            a = self.plant.CalcBiasTranslationalAcceleration(c, JacobianWrtVariable.kV, F,
+                                                             _ORIGIN, W, W)
+            self._memo[key] = _read_only((p[::2, 0], J[::2], a[::2, 0]))  # rows x, z
+        return self._memo[key]
 
     def point_jacobian(self, frame: str, axes: str = "xz") -> np.ndarray:
         """Rows of ∂p/∂q̇ for the frame origin along world ``axes``."""
-        J = self.plant.CalcJacobianTranslationalVelocity(
-            self.context, JacobianWrtVariable.kV, self.frame(frame), np.zeros(3), self.world,
-            self.world)
-        return J[[_AXIS_ROW[a] for a in axes]]
+        return self.point_kinematics(frame)[1][_xz_rows(axes)]
 
     def point_bias_acceleration(self, frame: str, axes: str = "xz") -> np.ndarray:
         """J̇ q̇ for the frame origin along world ``axes``."""
-        a = self.plant.CalcBiasTranslationalAcceleration(
-            self.context, JacobianWrtVariable.kV, self.frame(frame), np.zeros(3), self.world,
-            self.world)
-        return a[[_AXIS_ROW[ax] for ax in axes], 0]
+        return self.point_kinematics(frame)[2][_xz_rows(axes)]
 
     def point_velocity(self, frame: str, axes: str = "xz") -> np.ndarray:
         return self.point_jacobian(frame, axes) @ self._v
@@ -136,8 +209,10 @@ class PlanarModel:
         a body frame, such as F_f in the socket frame).
         """
         E = self.world if expressed_in is None else self.frame(expressed_in)
-        J = self.plant.CalcJacobianSpatialVelocity(
-            self.context, JacobianWrtVariable.kV, self.frame(frame), np.zeros(3), self.world, E)
+        J = self.memoized(("twist", frame, expressed_in),
+                          lambda: self.plant.CalcJacobianSpatialVelocity(
+                              self.context, JacobianWrtVariable.kV, self.frame(frame),
+                              _ORIGIN, self.world, E))
         return J[[3, 5, PITCH]]
 
     def frame_bias_acceleration(self, frame: str) -> np.ndarray:

@@ -164,3 +164,26 @@ def test_affine_response_matches_the_constrained_solution(full_sim, seed):
     r = affine_in_torque(full_sim, cons, q, v)
     assert np.allclose(r.A @ u + r.a, sol.vdot, atol=1e-9)
     assert np.allclose(r.L @ u + r.l, sol.lam, atol=1e-7)
+
+
+def test_memoized_terms_follow_the_state_and_are_read_only(full_sim):
+    """PlanarModel's per-state memo: the same numbers as Drake at each state, recomputed
+    after set_state, and not writable by a caller."""
+    from pydrake.multibody.tree import JacobianWrtVariable
+    plant, ctx = full_sim.plant, full_sim.context
+    for seed in range(2):
+        q, v = random_state(full_sim, seed)
+        full_sim.set_state(q, v)
+        D = full_sim.mass_matrix()
+        np.testing.assert_array_equal(D, plant.CalcMassMatrix(ctx))
+        p, J, Jdot_v = full_sim.point_kinematics("prosthesis_sole")
+        frame = plant.GetFrameByName("prosthesis_sole")
+        J_drake = plant.CalcJacobianTranslationalVelocity(
+            ctx, JacobianWrtVariable.kV, frame, np.zeros(3), plant.world_frame(),
+            plant.world_frame())
+        np.testing.assert_array_equal(J, J_drake[[0, 2]])
+        np.testing.assert_array_equal(full_sim.point_position("prosthesis_sole"), p)
+        with pytest.raises(ValueError):
+            D[0, 0] = 0.0
+        with pytest.raises(ValueError):
+            J[0, 0] = 0.0

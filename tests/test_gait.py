@@ -384,3 +384,13 @@ def test_bad_options_are_user_errors(tmp_path):
     assert main(["gait", "--config", str(config), "--out", str(tmp_path / "g.yaml")]) == 2
     config = _write(tmp_path / "options2.yaml", "knotz: 3\n")
     assert main(["gait", "--config", str(config), "--out", str(tmp_path / "g.yaml")]) == 2
+
+
+def test_bezier_power_basis_equals_bernstein():
+    """BezierCurves.evaluate (power basis, one product) = the Bernstein form, B, B', B''."""
+    gait = load_gait(DEFAULT_GAIT_FILE)
+    for name in ("ps", "pns"):
+        curves = gait.domain(name).curves
+        for s in np.linspace(0.0, 1.0, 21):
+            for fast, ref in zip(curves.evaluate(s), curves.evaluate_bernstein(s), strict=True):
+                np.testing.assert_allclose(fast, ref, rtol=1e-10, atol=1e-9)

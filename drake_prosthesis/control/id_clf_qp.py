@@ -24,6 +24,7 @@ import time
 import numpy as np
 from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
 
+from drake_prosthesis.constraints import stack
 from drake_prosthesis.control.res_clf import RESCLF
 from drake_prosthesis.gait.gait_file import DomainGait
 from drake_prosthesis.gait.outputs import OutputTerms, output_terms
@@ -99,6 +100,7 @@ class IDCLFQP:
         self.lam = prog.NewContinuousVariables(nh, "lambda_h")
         self.delta = prog.NewContinuousVariables(1, "delta")
         self.vars = np.concatenate([self.qdd, self.u, self.lam, self.delta])
+        assert list(prog.FindDecisionVariableIndices(self.vars)) == list(range(len(self.vars)))
         n = len(self.vars)
         self.cost = prog.AddQuadraticCost(np.eye(n), np.zeros(n), self.vars, is_convex=True)
         self.dynamics = prog.AddLinearEqualityConstraint(np.zeros((nv, n)), np.zeros(nv),
@@ -118,6 +120,11 @@ class IDCLFQP:
         self._Q = np.zeros((n, n))
         self._Q_regularization = 2.0 * self.weights.sigma * np.eye(n)
         self._b = np.zeros(n)
+        self._b[-1] = self.weights.rho   # ρ δ; the other entries are set each tick
+        ny = len(self.clf.Kp)
+        self._J_c = np.zeros((ny + nh, nv))
+        self._r_c = np.zeros(ny + nh)
+        self._no_lower_bound = np.array([-np.inf])
         self._Aeq = np.zeros((nv, n))
         self._Aeq[:, nv:nv + nu] = -self.model.B
         self._Aclf = np.zeros((1, n))
@@ -127,26 +134,24 @@ class IDCLFQP:
                  ) -> QPMatrices:
         """The tick's matrices of eq. 8-9 at (q̄, q̄̇), written into the held buffers."""
         nv, nu, nh = self.sizes
-        w = self.weights
         out = output_terms(self.model, q, v, gait.outputs, gait.curves, gait.stance_foot,
                            gait.theta_plus, gait.theta_minus)
         m = self.model
         D, H = m.mass_matrix(), m.bias()
-        J_h = np.vstack([m.point_jacobian(c.frame, c.axes) for c in self.contacts])
-        Jdot_h_v = np.concatenate([m.point_bias_acceleration(c.frame, c.axes)
-                                   for c in self.contacts])
+        contacts = stack(m, self.contacts, q, v)
+        J_h = contacts.J
         xi = np.concatenate([out.y, out.y_dot])
-        V, LfV, LgV = self.clf.V(xi), self.clf.LfV(xi), self.clf.LgV(xi)
+        V, LfV, LgV = self.clf.terms(xi)
         nu_pd = self.clf.nu_pd(out.y, out.y_dot)
 
-        J_c = np.vstack([out.J, J_h])
-        r_c = np.concatenate([out.Jdot_v - nu_pd, Jdot_h_v])
+        ny = len(out.y)
+        J_c, r_c = self._J_c, self._r_c        # J_c = (J_y; J̄_h), J̇_c q̄̇ − μ_pd
+        J_c[:ny], J_c[ny:] = out.J, J_h
+        r_c[:ny], r_c[ny:] = out.Jdot_v - nu_pd, contacts.Jdot_v
         Q, b = self._Q, self._b
-        Q[:] = self._Q_regularization
+        np.copyto(Q, self._Q_regularization)
         Q[:nv, :nv] += 2.0 * J_c.T @ J_c
-        b[:] = 0.0
-        b[:nv] = 2.0 * J_c.T @ r_c
-        b[-1] = w.rho
+        b[:nv] = 2.0 * r_c @ J_c
         self._Aeq[:, :nv] = D
         self._Aeq[:, nv + nu:nv + nu + nh] = -J_h.T
         bound = -self.clf.rate * V
@@ -163,7 +168,7 @@ class IDCLFQP:
         self.cost.evaluator().UpdateCoefficients(mats.Q, mats.b, is_convex=True)
         self.dynamics.evaluator().UpdateCoefficients(mats.Aeq, mats.beq)
         self.clf_constraint.evaluator().UpdateCoefficients(
-            mats.Aclf, np.array([-np.inf]), np.array([mats.clf_ub]))
+            mats.Aclf, self._no_lower_bound, np.array([mats.clf_ub]))
         return self.run_solver(self.prog, self.vars, mats)
 
     def run_solver(self, prog: MathematicalProgram, variables: np.ndarray,
@@ -174,7 +179,7 @@ class IDCLFQP:
         result = self.solver.Solve(prog, None, self.options)
         solve_time = time.perf_counter() - t0
         status = int(result.get_solver_details().status_val)
-        x = result.GetSolution(variables)
+        x = result.get_x_val()  # Υ is the program's whole decision vector, in order
         qdd, u = x[:nv], x[nv:nv + nu]
         lam, delta = x[nv + nu:nv + nu + nh], float(x[-1])
         out = mats.outputs

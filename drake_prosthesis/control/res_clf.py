@@ -58,6 +58,11 @@ class RESCLF:
     def LgV(self, xi: np.ndarray) -> np.ndarray:
         return 2.0 * xi @ self.P_eps @ self.G
 
+    def terms(self, xi: np.ndarray) -> tuple[float, float, np.ndarray]:
+        """V, L_F V and L_G V at ξ (one pass: P_ε ξ computed once)."""
+        P_xi = self.P_eps @ xi
+        return float(xi @ P_xi), float(xi @ self._LF @ xi), 2.0 * (self.G.T @ P_xi)
+
     def nu_pd(self, y: np.ndarray, y_dot: np.ndarray) -> np.ndarray:
         """ν_pd = −(K_p/ε²) y − (K_d/ε) ẏ."""
         return -self.Kp @ y - self.Kd @ y_dot

@@ -32,16 +32,46 @@ def bezier_derivative_coefficients(alpha: np.ndarray) -> np.ndarray:
     return (alpha.shape[1] - 1) * np.diff(alpha, axis=1)
 
 
+def bernstein_to_monomial(degree: int) -> np.ndarray:
+    """M with Bernstein_k(s) = Σ_j M[k, j] s^j, so that B(s) = α M (1, s, …, s^degree)."""
+    M = np.zeros((degree + 1, degree + 1))
+    for k in range(degree + 1):
+        for j in range(k, degree + 1):
+            M[k, j] = comb(degree, k) * comb(degree - k, j - k) * (-1.0) ** (j - k)
+    return M
+
+
 class BezierCurves:
-    """Bézier curves with their derivative coefficients computed once."""
+    """Bézier curves with their derivative coefficients computed once.
+
+    ``evaluate`` uses the same polynomials in the power basis: B, B', B'' as
+    one (3 · outputs) × (M + 1) matrix against (1, s, …, s^M), so one call is
+    one power vector and one matrix product.
+    """
 
     def __init__(self, alpha: np.ndarray):
         self.alpha = np.atleast_2d(np.asarray(alpha, dtype=float))
         self.d1 = bezier_derivative_coefficients(self.alpha)
         self.d2 = bezier_derivative_coefficients(self.d1)
+        degree = self.alpha.shape[1] - 1
+        c0 = self.alpha @ bernstein_to_monomial(degree)
+        j = np.arange(degree + 1, dtype=float)
+        c1 = np.zeros_like(c0)
+        c1[:, :-1] = c0[:, 1:] * j[1:]       # d/ds Σ c_j s^j
+        c2 = np.zeros_like(c0)
+        c2[:, :-1] = c1[:, 1:] * j[1:]
+        self._powers = np.arange(degree + 1)
+        self._stacked = np.vstack([c0, c1, c2])
+        self._n = self.alpha.shape[0]
 
     def evaluate(self, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """B(s), B'(s), B''(s)."""
+        values = self._stacked @ (float(s) ** self._powers)
+        n = self._n
+        return values[:n], values[n:2 * n], values[2 * n:]
+
+    def evaluate_bernstein(self, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """B(s), B'(s), B''(s) in the Bernstein basis (the reference for ``evaluate``)."""
         return (self.alpha @ bernstein(self.alpha.shape[1] - 1, s),
                 self.d1 @ bernstein(self.d1.shape[1] - 1, s),
                 self.d2 @ bernstein(self.d2.shape[1] - 1, s))

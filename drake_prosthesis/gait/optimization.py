@@ -547,6 +547,8 @@ class GaitProblem:
         plant, ctx = (self.full_ad, self.full_ad_context) if ad else (
             self.full.plant, self.full.context)
         plant.SetPositions(ctx, q_full)
+        if not ad:
+            self.full.invalidate()  # its context was written directly
         D = plant.CalcMassMatrix(ctx)
         from pydrake.multibody.tree import JacobianWrtVariable
         J = plant.CalcJacobianTranslationalVelocity(

@@ -39,16 +39,17 @@ def output_terms(model: PlanarModel, q: np.ndarray, v: np.ndarray, joints: list[
     """Outputs of the joints ``joints`` against Bézier coefficients ``alpha`` (an
     array, or ``BezierCurves`` with their derivatives precomputed)."""
     model.set_state(q, v)
-    ph = phase(model, stance_sole, theta_plus, theta_minus, v)
+    ph = model.memoized(("phase", stance_sole, theta_plus, theta_minus),
+                        lambda: phase(model, stance_sole, theta_plus, theta_minus, v))
     inside = 0.0 <= ph.tau <= 1.0
     s = min(max(ph.tau, 0.0), 1.0)
     yd, dyd, ddyd = bezier_with_derivatives(alpha, s)
     if not inside:
         dyd, ddyd = np.zeros_like(dyd), np.zeros_like(ddyd)
-    Ja = np.zeros((len(joints), model.nv))
-    Ja[np.arange(len(joints)), [model.v_index(j) for j in joints]] = 1.0
-    ya = q[[model.q_index(j) for j in joints]]
-    J = Ja - np.outer(dyd, ph.J)
+    q_rows, v_rows = model.coordinate_indices(tuple(joints))
+    ya = q[q_rows]
+    J = np.outer(-dyd, ph.J)
+    J[np.arange(len(joints)), v_rows] += 1.0         # ∂y_a/∂q: the joints' own rows
     y = ya - yd
     y_dot = J @ v
     Jdot_v = -ddyd * ph.tau_dot**2 - dyd * ph.Jdot_v

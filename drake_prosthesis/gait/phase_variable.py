@@ -14,6 +14,7 @@ foot is the human's.
 from __future__ import annotations
 
 import dataclasses as dc
+import math
 
 import numpy as np
 
@@ -35,16 +36,16 @@ class PhaseTerms:
 def stance_leg_angle(model: PlanarModel, stance_sole: str, v: np.ndarray
                      ) -> tuple[float, float, np.ndarray, float]:
     """θ, θ̇, ∂θ/∂q, J̇_θ q̇ at the model's current state."""
-    r = model.point_position(SOCKET) - model.point_position(stance_sole)
-    J_r = model.point_jacobian(SOCKET) - model.point_jacobian(stance_sole)
-    b_r = model.point_bias_acceleration(SOCKET) - model.point_bias_acceleration(stance_sole)
-    rx, rz = r
+    p_socket, J_socket, b_socket = model.point_kinematics(SOCKET)
+    p_sole, J_sole, b_sole = model.point_kinematics(stance_sole)
+    r, J_r, b_r = p_socket - p_sole, J_socket - J_sole, b_socket - b_sole
+    rx, rz = float(r[0]), float(r[1])
     n2 = rx * rx + rz * rz
-    theta = float(np.arctan2(rx, rz))
+    theta = math.atan2(rx, rz)
     J = (rz * J_r[0] - rx * J_r[1]) / n2
     r_dot = J_r @ v
     theta_dot = float(J @ v)
-    bias = (rz * b_r[0] - rx * b_r[1]) / n2 - 2.0 * float(r @ r_dot) * theta_dot / n2
+    bias = (rz * b_r[0] - rx * b_r[1]) / n2 - 2.0 * (rx * r_dot[0] + rz * r_dot[1]) * theta_dot / n2
     return theta, theta_dot, J, float(bias)
 
 
