@@ -41,7 +41,7 @@ class InitialPose:
 class IntegratorConfig:
     """Error-controlled Runge-Kutta 3 with a cap on the step."""
 
-    accuracy: float = 1e-6
+    accuracy: float = 1e-5
     max_step_s: float = 2e-3
 
     def validate(self, path: str) -> None:
