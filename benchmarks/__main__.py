@@ -70,6 +70,7 @@ def bench_tick(table: Table, quick: bool) -> None:
               f"≥ {REBUILD_RATIO_TARGET}", statistics.median(r["ratio"]) >= REBUILD_RATIO_TARGET,
               fmt="{:.2f}")
     table.add("tick: ratio of the medians", "×", [med_re / med_up], fmt="{:.2f}")
+    table.add("tick: same, this thread's CPU time", "µs", r["update_cpu"])
     table.add("tick: of which residual_dynamics", "µs", r["residual"])
     table.add("tick: of which OSQP Solve (update)", "µs", r["osqp"])
     table.add("tick: of which OSQP Solve (rebuilt)", "µs", r["osqp_rebuild"])
@@ -81,17 +82,20 @@ def bench_sim(table: Table, quick: bool) -> None:
     from benchmarks.sim import walk
 
     sim_time, repeats = (1.0, 1) if quick else (10.0, 3)
-    rtf, wall, steps = [], [], []
+    rtf, rtf_cpu, wall, steps = [], [], [], []
     for i in range(repeats):
         s = walk(sim_time)
         log(f"sim {i + 1}/{repeats}: {s['sim_time_s']:.2f} s simulated in "
             f"{s['wall_time_s']:.1f} s, {s['steps_completed']} steps, fell {s['fell']}")
         rtf.append(s["sim_time_s"] / s["wall_time_s"])
+        rtf_cpu.append(s["sim_time_s"] / s["total_cpu_s"])
         wall.append(s["wall_time_s"])
         steps.append(s["steps_completed"])
     table.add(f"sim: wall time of {sim_time:g} s paper-sim (ff)", "s", wall, fmt="{:.2f}")
     table.add("sim: real-time factor (sim s / wall s)", "×", rtf, f"≥ {RTF_TARGET:g}",
               statistics.median(rtf) >= RTF_TARGET, fmt="{:.3f}")
+    table.add("sim: same, by this process's CPU time (whole call)", "×", rtf_cpu,
+              fmt="{:.3f}")
     table.add("sim: steps walked", "steps", steps, fmt="{:.0f}")
 
 
@@ -128,7 +132,7 @@ def bench_memory(table: Table, quick: bool) -> None:
 def bench_scaling(table: Table, quick: bool) -> None:
     from benchmarks.sim import linear_fit, walk
 
-    counts, repeats = ((1, 2), 1) if quick else ((4, 8, 16), 2)
+    counts, repeats = ((1, 2), 1) if quick else ((10, 20, 40), 2)
     walls: dict[int, list[float]] = {n: [] for n in counts}
     slopes, intercepts, r2s = [], [], []
     for i in range(repeats):

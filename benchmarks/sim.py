@@ -17,14 +17,16 @@ from drake_prosthesis.simulation import simulate
 def walk(sim_time_s: float, steps: int = 10_000) -> dict:
     """paper-sim with id-clf-qp-ff (which walks) for ``sim_time_s`` or ``steps``.
 
-    Returns the summary plus ``total_wall_s``: the whole ``simulate`` call, building
-    the diagram and collecting the logs included (``wall_time_s`` is AdvanceTo only).
+    Returns the summary plus ``total_wall_s`` and ``total_cpu_s`` (this process's CPU
+    time): the whole ``simulate`` call, building the diagram and collecting the logs
+    included (``wall_time_s`` is AdvanceTo only).
     """
     config = load_scenario("paper-sim", controller="id-clf-qp-ff", steps=steps)
     config.max_sim_time_s = sim_time_s
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     summary = simulate(config).summary
     summary["total_wall_s"] = time.perf_counter() - t0
+    summary["total_cpu_s"] = time.process_time() - c0
     return summary
 
 

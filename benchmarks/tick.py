@@ -142,21 +142,24 @@ def tick(s: TickSetup, variant: str, i: TickInput) -> tuple[np.ndarray, QPResult
 def run_ticks(s: TickSetup, repeats: int) -> dict[str, list[float]]:
     """Per-tick times (µs) of both variants, interleaved on the same state.
 
-    Keys: ``update``, ``rebuild`` (whole tick), ``ratio`` (rebuild/update of the same
-    state in the same pass), ``residual`` (residual_dynamics alone), ``osqp`` (the
-    OsqpSolver.Solve call inside the update tick), ``max_du`` (|u_update − u_rebuild|).
+    Keys: ``update``, ``rebuild`` (whole tick), ``update_cpu`` (the update tick's thread
+    CPU time: less sensitive to other processes on a shared machine), ``ratio``
+    (rebuild/update of the same state in the same pass), ``residual``
+    (residual_dynamics alone), ``osqp`` (the OsqpSolver.Solve call inside the update
+    tick), ``max_du`` (|u_update − u_rebuild|).
     """
-    out: dict[str, list[float]] = {k: [] for k in ("update", "rebuild", "ratio", "residual",
-                                                   "osqp", "osqp_rebuild", "max_du")}
-    clock = time.perf_counter_ns
+    out: dict[str, list[float]] = {k: [] for k in ("update", "update_cpu", "rebuild", "ratio",
+                                                   "residual", "osqp", "osqp_rebuild",
+                                                   "max_du")}
+    clock, cpu = time.perf_counter_ns, time.thread_time_ns
     for i in s.inputs:  # warm-up: one pass of each
         tick(s, "update", i)
         tick(s, "rebuild", i)
     for _ in range(repeats):
         for i in s.inputs:
-            t0 = clock()
+            c0, t0 = cpu(), clock()
             _, r_up = tick(s, "update", i)
-            t1 = clock()
+            t1, c1 = clock(), cpu()
             _, r_re = tick(s, "rebuild", i)
             t2 = clock()
             residual_dynamics(s.estimator_models["residual"], i.q_prev, i.v_prev, i.v, i.dt,
@@ -164,6 +167,7 @@ def run_ticks(s: TickSetup, repeats: int) -> dict[str, list[float]]:
             t3 = clock()
             up, re = (t1 - t0) / 1e3, (t2 - t1) / 1e3
             out["update"].append(up)
+            out["update_cpu"].append((c1 - c0) / 1e3)
             out["rebuild"].append(re)
             out["ratio"].append(re / up)
             out["residual"].append((t3 - t2) / 1e3)

@@ -110,6 +110,8 @@ class IDCLFQP:
         self.torque_box = prog.AddBoundingBoxConstraint(-self.u_max, self.u_max, self.u)
         prog.AddBoundingBoxConstraint(0.0, np.inf, self.delta)
         self.prog = prog
+        self._evaluators = (self.cost.evaluator(), self.dynamics.evaluator(),
+                            self.clf_constraint.evaluator())
         self.solver = OsqpSolver()
         self.options = SolverOptions()
         for key, value in (("eps_abs", 1e-7), ("eps_rel", 1e-7),
@@ -165,15 +167,16 @@ class IDCLFQP:
         """One tick: update the QP's coefficients in place with the interaction term
         ``force`` and solve."""
         mats = self.assemble(q, v, gait, force)
-        self.cost.evaluator().UpdateCoefficients(mats.Q, mats.b, is_convex=True)
-        self.dynamics.evaluator().UpdateCoefficients(mats.Aeq, mats.beq)
-        self.clf_constraint.evaluator().UpdateCoefficients(
-            mats.Aclf, self._no_lower_bound, np.array([mats.clf_ub]))
+        cost, dynamics, clf = self._evaluators
+        cost.UpdateCoefficients(mats.Q, mats.b, is_convex=True)
+        dynamics.UpdateCoefficients(mats.Aeq, mats.beq)
+        clf.UpdateCoefficients(mats.Aclf, self._no_lower_bound, np.array([mats.clf_ub]))
         return self.run_solver(self.prog, self.vars, mats)
 
     def run_solver(self, prog: MathematicalProgram, variables: np.ndarray,
                    mats: QPMatrices) -> QPResult:
-        """OSQP on ``prog`` (variables ordered as Υ), and the result with V̇."""
+        """OSQP on ``prog``, and the result with V̇. ``variables`` is Υ, which must be
+        ``prog``'s whole decision vector in creation order (read with ``get_x_val``)."""
         nv, nu, nh = self.sizes
         t0 = time.perf_counter()
         result = self.solver.Solve(prog, None, self.options)
