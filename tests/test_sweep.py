@@ -214,3 +214,16 @@ def test_existing_results_need_resume_and_retry_needs_resume(tmp_path, capsys):
     assert "pass --resume" in capsys.readouterr().err
     assert main(["sweep", str(spec), "--out", str(out), "--retry-failed"]) == 2
     assert "--retry-failed needs --resume" in capsys.readouterr().err
+
+
+def test_a_run_on_a_machine_without_the_gait_file_writes_its_own_copy(tmp_path, monkeypatch):
+    """The gait task returns the text with the path: no shared file system needed."""
+    from drake_prosthesis.study.gaits import local_gait_file
+
+    monkeypatch.setenv("DRAKE_PROSTHESIS_GAIT_CACHE", str(tmp_path / "cache"))
+    here = REPO / "models" / "gait" / "default.yaml"
+    text = here.read_text()
+    assert local_gait_file(str(here), text) == str(here)
+    elsewhere = local_gait_file("/other/machine/gait.yaml", text)
+    assert Path(elsewhere).parent == tmp_path / "cache" and Path(elsewhere).read_text() == text
+    assert local_gait_file("/other/machine/gait.yaml", text) == elsewhere  # cached

@@ -107,6 +107,28 @@ def subject_gait(height_m: float, mass_kg: float, gait_config: str | None = None
     return str(path)
 
 
+def subject_gait_file(height_m: float, mass_kg: float, gait_config: str | None = None
+                      ) -> tuple[str, str]:
+    """The gait task of a study: (path, YAML text) of the subject's gait.
+
+    The text travels with the result, so a run on another machine of the
+    cluster (no shared file system) can write its own copy (``local_gait_file``).
+    """
+    path = subject_gait(height_m, mass_kg, gait_config)
+    return path, Path(path).read_text()
+
+
+def local_gait_file(path: str, text: str) -> str:
+    """``path`` if it holds ``text`` on this machine, else a copy in this machine's cache."""
+    here = Path(path)
+    if here.exists() and here.read_text() == text:
+        return path
+    copy = gait_cache_dir() / f"{hashlib.sha1(text.encode()).hexdigest()[:16]}.yaml"
+    if not copy.exists():
+        write_text(copy, text)
+    return str(copy)
+
+
 def _solve_into(path: Path, params: ModelParams, options) -> None:
     from drake_prosthesis.gait.command import within_tolerance
     from drake_prosthesis.gait.gait_file import save_gait

@@ -1,8 +1,9 @@
 """Runs a study on Dask: gaits first (one task per subject), then the runs that need them.
 
-``execute_run(run, gait_file)`` is a pure function of its arguments (plain,
-picklable values; the model and gait files it reads are caches keyed by their
-contents), so it can run on any worker of any ``dask.distributed`` cluster.
+``execute_run(run, gait)`` is a pure function of its arguments (plain,
+picklable values, the gait's YAML text among them; the model and gait files
+it reads are caches keyed by their contents), so it can run on any worker of
+any ``dask.distributed`` cluster, with or without a shared file system.
 ``run_study`` submits one gait task per subject and one run task per run,
 each run when its subject's gait is done and a worker thread is free; as
 runs finish, their rows are appended to the results table
@@ -20,7 +21,7 @@ import uuid
 from datetime import datetime, timezone
 from pathlib import Path
 
-from drake_prosthesis.study.gaits import subject_gait
+from drake_prosthesis.study.gaits import local_gait_file, subject_gait_file
 from drake_prosthesis.study.spec import MODEL_ERROR_FIELDS, RunConfig, StudySpec, expand
 from drake_prosthesis.study.table import ResultsTable
 
@@ -73,12 +74,14 @@ def inject_fault(run: RunConfig) -> None:
         os._exit(FAULT_EXIT_CODE)
 
 
-def execute_run(run: RunConfig, gait_file: str) -> dict:
-    """Simulates one run; returns its row (the kept metrics and where and when it ran)."""
+def execute_run(run: RunConfig, gait: tuple[str, str]) -> dict:
+    """Simulates one run with its subject's gait (path, YAML text: the gait task's
+    result); returns its row (the kept metrics and where and when it ran)."""
     from drake_prosthesis.simulation import simulate
 
     started, t0 = _now(), time.perf_counter()
     inject_fault(run)
+    gait_file = local_gait_file(*gait)
     result = simulate(scenario_for(run, gait_file), progress=False)
     row = base_row(run)
     row.update({m: result.summary.get(m) for m in run.metrics})
@@ -158,7 +161,7 @@ class _Feeder:
         while self.waiting and len(self.live) < threads:
             kind, item = self.waiting.popleft()
             if kind == "gait":
-                future = self.client.submit(subject_gait, *item, self.gait_config,
+                future = self.client.submit(subject_gait_file, *item, self.gait_config,
                                             key=f"gait-{item[0]:.3f}-{item[1]:.1f}-{self.token}",
                                             pure=False)
             else:
@@ -176,8 +179,8 @@ class _Feeder:
             if kind == "run":
                 yield _row_of(future, item[0])
             elif future.status == "finished":
-                gait_file = future.result()
-                self.waiting.extendleft(("run", (r, gait_file))
+                gait = future.result()
+                self.waiting.extendleft(("run", (r, gait))
                                         for r in reversed(self.by_subject[item]))
             else:
                 error = future.exception()
