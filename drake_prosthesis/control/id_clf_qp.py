@@ -19,6 +19,7 @@ coefficients change (``UpdateCoefficients``, ``set_bounds``) and OSQP solves.
 from __future__ import annotations
 
 import dataclasses as dc
+import math
 import time
 
 import numpy as np
@@ -84,8 +85,9 @@ class QPMatrices:
 
     @property
     def finite(self) -> bool:
-        return all(np.all(np.isfinite(m)) for m in (self.Q, self.b, self.Aeq, self.beq,
-                                                     self.Aclf, self.clf_ub))
+        """No NaN or infinity in any coefficient (one sum: a NaN or inf propagates)."""
+        return math.isfinite(self.Q.sum() + self.b.sum() + self.Aeq.sum() + self.beq.sum()
+                             + self.Aclf.sum() + self.clf_ub)
 
 
 class IDCLFQP:
