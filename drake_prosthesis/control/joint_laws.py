@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from drake_prosthesis.gait.bezier import bezier_with_derivatives
+from drake_prosthesis.gait.bezier import desired_outputs
 from drake_prosthesis.planar_model import PlanarModel
 
 
@@ -23,10 +23,7 @@ def pd_torque(y: np.ndarray, y_dot: np.ndarray, kp: float, kd: float) -> np.ndar
 def swing_outputs(q_joint: np.ndarray, v_joint: np.ndarray, alpha: np.ndarray, tau: float,
                   tau_dot: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """y, ẏ and ÿ_d (= y_d'' τ̇²) of joint outputs against Bézier curves in τ."""
-    s = min(max(tau, 0.0), 1.0)
-    yd, dyd, ddyd = bezier_with_derivatives(alpha, s)
-    if s != tau:
-        dyd, ddyd = np.zeros_like(dyd), np.zeros_like(ddyd)
+    yd, dyd, ddyd = desired_outputs(alpha, tau)
     return q_joint - yd, v_joint - dyd * tau_dot, ddyd * tau_dot**2
 
 

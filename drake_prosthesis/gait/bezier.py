@@ -84,6 +84,19 @@ def bezier_with_derivatives(alpha: np.ndarray | BezierCurves, s: float
     return curves.evaluate(s)
 
 
+def desired_outputs(alpha: np.ndarray | BezierCurves, tau: float
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """y_d(τ) and its first two τ-derivatives, with τ outside [0, 1] (the phase
+    overshooting its ends before the guard fires) continued along the tangent
+    of the nearer end: y_d and y_d' stay continuous there, y_d'' is zero, and
+    the curve does not run off as the polynomial would."""
+    s = min(max(tau, 0.0), 1.0)
+    yd, dyd, ddyd = bezier_with_derivatives(alpha, s)
+    if s != tau:
+        yd, ddyd = yd + dyd * (tau - s), np.zeros_like(ddyd)
+    return yd, dyd, ddyd
+
+
 def fit_bezier(s: np.ndarray, y: np.ndarray, degree: int,
                fix_ends: bool = False) -> np.ndarray:
     """Least-squares Bézier coefficients (outputs, degree + 1) through samples y(s).

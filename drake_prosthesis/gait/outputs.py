@@ -6,7 +6,12 @@ in τ. For position-modulating outputs ÿ = J_y q̈ + J̇_y q̇ with
     J_y = ∂y_a/∂q − y_d'(τ) J_τ,
     J̇_y q̇ = −y_d''(τ) τ̇² − y_d'(τ) J̇_τ q̇.
 
-τ is saturated to [0, 1]; outside it the desired outputs hold their end values.
+Outside [0, 1] (τ overshoots its end before the foot-strike guard fires) the
+desired outputs continue along the tangent at the nearer end
+(``bezier.desired_outputs``), so y and ẏ have no jump at τ = 1. (Holding
+y_d constant there made ẏ jump by the joint's whole velocity: V jumped 10⁴×
+and the QP saturated the knee on the ticks between τ = 1 and the strike,
+measured at a 50 kHz controller.)
 """
 
 from __future__ import annotations
@@ -15,7 +20,7 @@ import dataclasses as dc
 
 import numpy as np
 
-from drake_prosthesis.gait.bezier import BezierCurves, bezier_with_derivatives
+from drake_prosthesis.gait.bezier import BezierCurves, desired_outputs
 from drake_prosthesis.gait.phase_variable import phase
 from drake_prosthesis.planar_model import PlanarModel
 
@@ -41,11 +46,7 @@ def output_terms(model: PlanarModel, q: np.ndarray, v: np.ndarray, joints: list[
     model.set_state(q, v)
     ph = model.memoized(("phase", stance_sole, theta_plus, theta_minus),
                         lambda: phase(model, stance_sole, theta_plus, theta_minus, v))
-    inside = 0.0 <= ph.tau <= 1.0
-    s = min(max(ph.tau, 0.0), 1.0)
-    yd, dyd, ddyd = bezier_with_derivatives(alpha, s)
-    if not inside:
-        dyd, ddyd = np.zeros_like(dyd), np.zeros_like(ddyd)
+    yd, dyd, ddyd = desired_outputs(alpha, ph.tau)
     q_rows, v_rows = model.coordinate_indices(tuple(joints))
     ya = q[q_rows]
     J = np.outer(-dyd, ph.J)

@@ -16,10 +16,9 @@ import numpy as np
 
 from drake_prosthesis.constraints import InterfaceConstraint, PointContact
 from drake_prosthesis.dynamics import solve_constrained
-from drake_prosthesis.gait.bezier import bezier, bezier_with_derivatives
+from drake_prosthesis.gait.bezier import bezier
 from drake_prosthesis.gait.optimization import OUTPUTS, GaitSolution, human_targets
 from drake_prosthesis.gait.outputs import output_terms
-from drake_prosthesis.gait.phase_variable import phase
 from drake_prosthesis.impact_map import impact_map
 
 #: Samples per domain for the RMS and between-knot checks.
@@ -120,23 +119,11 @@ def dense_outputs(sol: GaitSolution, ds) -> tuple[np.ndarray, np.ndarray, np.nda
 
 
 def outputs_on_curve(full, q: np.ndarray, v: np.ndarray, domain) -> tuple[np.ndarray, np.ndarray]:
-    """y and ẏ of a gait domain's outputs at a full-model state.
-
-    ``outputs.output_terms`` with τ clipped to [0, 1] first: at a domain's
-    ends τ is 0 or 1 only to rounding, and ``output_terms`` holds y_d
-    constant (y_d' = 0) a rounding step outside [0, 1].
-    """
-    full.set_state(q, v)
-    ph = phase(full, domain.stance_foot, domain.theta_plus, domain.theta_minus, v)
-    if 0.0 <= ph.tau <= 1.0:
-        ot = output_terms(full, q, v, domain.outputs, domain.alpha, domain.stance_foot,
-                          domain.theta_plus, domain.theta_minus)
-        return ot.y, ot.y_dot
-    s = min(max(ph.tau, 0.0), 1.0)
-    yd, dyd, _ = bezier_with_derivatives(domain.alpha, s)
-    ya = q[[full.q_index(j) for j in domain.outputs]]
-    ya_dot = v[[full.v_index(j) for j in domain.outputs]]
-    return ya - yd, ya_dot - dyd * ph.tau_dot
+    """y and ẏ of a gait domain's outputs at a full-model state (``output_terms``;
+    at a domain's ends, where τ is 0 or 1 up to rounding, it is continuous)."""
+    ot = output_terms(full, q, v, domain.outputs, domain.alpha, domain.stance_foot,
+                      domain.theta_plus, domain.theta_minus)
+    return ot.y, ot.y_dot
 
 
 def check_gait(sol: GaitSolution) -> GaitReport:
