@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import typing
+from pathlib import Path
 
 import pytest
 
@@ -39,6 +40,13 @@ def test_config_dataclasses_have_real_types(root):
 def test_named_scenarios_load_and_validate(name):
     assert name in scenario_names()
     assert load_scenario(name).name == name
+
+
+@pytest.mark.parametrize("path", sorted((Path(__file__).parent.parent / "configs").glob("*.yaml")),
+                         ids=lambda p: p.name)
+def test_committed_config_files_load(path):
+    config = load_scenario("paper-sim", path, controller="id-clf-qp-fest")
+    assert config.prosthesis.rate_hz > 0
 
 
 @pytest.mark.parametrize("content, message", [
