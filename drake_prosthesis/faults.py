@@ -69,11 +69,16 @@ class Fault:
 class FaultConfig:
     events: list[Fault] = dc.field(default_factory=list)
 
-    def active(self, kind: str, t: float, period_s: float, joint: str | None = None
-               ) -> bool:
-        """Whether a fault of ``kind`` (on ``joint``, for encoder faults) is active at t."""
-        return any(f.kind == kind and (joint is None or f.joint == joint)
-                   and f.active(t, period_s) for f in self.events)
+    def active(self, kind: str, t: float, period_s: float) -> bool:
+        """Whether a fault of ``kind`` is active at the tick at t."""
+        return any(f.kind == kind and f.active(t, period_s) for f in self.events)
+
+    def encoder_fault(self, t: float, period_s: float, joint: str) -> str | None:
+        """The encoder fault active on ``joint`` at t (the first listed), or None."""
+        for f in self.events:
+            if f.kind.startswith("encoder-") and f.joint == joint and f.active(t, period_s):
+                return f.kind
+        return None
 
     def of_kinds(self, kinds: tuple[str, ...]) -> list[Fault]:
         return [f for f in self.events if f.kind in kinds]

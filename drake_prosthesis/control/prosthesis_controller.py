@@ -224,10 +224,8 @@ class ProsthesisController(LeafSystem):
         count = xd[-2] + 1
         hold = count * self.config.period_s <= self.config.fault_hold_s + 1e-12
         u = xd[self._slices["u"]] if hold else np.zeros(self.nu)
-        d = Diagnostics(np.full(self._n_diag, np.nan))
-        for flag in ("qp_status", "qp_solve_us", "qp_solved", "qp_failed", "fallback", "V",
-                     "Vdot", "bound", "delta", "estimate_available", "missed_tick"):
-            setattr(d, flag, 0.0)
+        d = Diagnostics(np.zeros(self._n_diag))
+        d.tau = d.y = d.y_dot = d.y_desired = np.nan  # not measured this tick
         d.domain, d.sensor_invalid, d.u, d.u_raw = domain, 1.0, u[0], u[0]
         d.torque_held, d.torque_zeroed = float(hold), float(not hold)
         return np.concatenate([u, xd[self._slices["JtL"]], xd[self._slices["F"]], d[:],

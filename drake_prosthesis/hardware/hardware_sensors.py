@@ -186,15 +186,13 @@ class HardwareSensors(LeafSystem):
         nan = np.zeros(len(self.joints), bool)
         held = np.zeros(len(self.joints), bool)
         for i, joint in enumerate(self.joints):
-            if self.faults.active("encoder-nan", t, self.period, joint):
-                nan[i] = True
-            elif last is not None and self.faults.active("encoder-stuck", t, self.period, joint):
-                counts[i] = previous[i]
-            elif last is not None and self.faults.active("encoder-dropped", t, self.period,
-                                                         joint):
-                counts[i], read_t[i], held[i] = previous[i], previous_t[i], True
-        counts = np.where(nan, previous, counts)
-        read_t = np.where(nan, previous_t, read_t)
+            fault = self.faults.encoder_fault(t, self.period, joint)
+            if fault == "encoder-nan" or (fault == "encoder-dropped" and last is not None):
+                # No new good reading: keep the last one and when it was read.
+                counts[i], read_t[i] = previous[i], previous_t[i]
+                nan[i], held[i] = fault == "encoder-nan", fault == "encoder-dropped"
+            elif fault == "encoder-stuck" and last is not None:
+                counts[i] = previous[i]  # the last reading again, as if new
         with np.errstate(divide="ignore", invalid="ignore"):
             difference = (counts - previous) * self.resolution / (read_t - previous_t)
         if cfg.velocity == "filtered" and last is not None:
