@@ -18,10 +18,10 @@ import sys
 import time
 from pathlib import Path
 
-from drake_prosthesis.config_io import dump_typed
-from drake_prosthesis.gait.mocap import load_human_gait
-from drake_prosthesis.gait.optimization import GaitOptions, GaitProblem
-from drake_prosthesis.gait.verification import check_gait
+from drake_prosthesis.common.config_io import dump_typed
+from drake_prosthesis.gait_design.mocap import load_human_gait
+from drake_prosthesis.gait_design.optimization import GaitOptions, GaitProblem
+from drake_prosthesis.gait_design.verification import check_gait
 
 TARGET_SOLVE_S = 60.0
 

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_prosthesis.scenarios import load_scenario
-from drake_prosthesis.simulation import simulate
+from drake_prosthesis.sim.scenarios import load_scenario
+from drake_prosthesis.sim.simulation import simulate
 
 
 def walk(sim_time_s: float, steps: int = 10_000) -> dict:

@@ -21,16 +21,16 @@ from pydrake.solvers import MathematicalProgram
 
 from drake_prosthesis.control.id_clf_qp import IDCLFQP, QPResult
 from drake_prosthesis.control.prosthesis_controller import Diagnostics, ProsthesisController
-from drake_prosthesis.diagram import prosthesis_torque_limits
 from drake_prosthesis.estimation.force_estimator import residual_dynamics
 from drake_prosthesis.gait.gait_file import DEFAULT_GAIT_FILE, DomainGait, load_gait
-from drake_prosthesis.hybrid_plant import PS
-from drake_prosthesis.model_generation import model_path
-from drake_prosthesis.params import load_model_params
-from drake_prosthesis.planar_model import PlanarModel
-from drake_prosthesis.scenarios import load_scenario
-from drake_prosthesis.simulation import simulate
-from drake_prosthesis.subsystem import ProsthesisSubsystem, subsystem_state_from_full
+from drake_prosthesis.models.generation import model_path
+from drake_prosthesis.models.params import load_model_params
+from drake_prosthesis.plant.hybrid_plant import PS
+from drake_prosthesis.plant.planar_model import PlanarModel
+from drake_prosthesis.plant.subsystem import ProsthesisSubsystem, subsystem_state_from_full
+from drake_prosthesis.sim.diagram import prosthesis_torque_limits
+from drake_prosthesis.sim.scenarios import load_scenario
+from drake_prosthesis.sim.simulation import simulate
 
 
 class RebuiltIDCLFQP(IDCLFQP):

@@ -20,7 +20,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from drake_prosthesis.errors import UserError
+from drake_prosthesis.common.errors import UserError
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -56,15 +56,15 @@ def _parser() -> argparse.ArgumentParser:
                    help="regenerate the diagrams of every named scenario (the committed ones)")
     d.add_argument("--out", type=Path, default=REPO / "diagrams")
 
-    from drake_prosthesis.viz.figures_command import add_arguments as add_figures_arguments
+    from drake_prosthesis.experiments.figures_command import add_arguments as add_figures_arguments
     add_figures_arguments(sub.add_parser(
         "figures", help="the paper's Figs. 3, 4a, 4b, 5 and 6 from new runs or saved logs"))
 
-    from drake_prosthesis.robustness import add_arguments as add_robustness_arguments
+    from drake_prosthesis.experiments.robustness import add_arguments as add_robustness_arguments
     add_robustness_arguments(sub.add_parser(
         "robustness", help="stance controllers under model error, a push and sensor noise"))
 
-    from drake_prosthesis.gait.command import add_arguments as add_gait_arguments
+    from drake_prosthesis.gait_design.command import add_arguments as add_gait_arguments
     add_gait_arguments(sub.add_parser(
         "gait", help="optimize the human-like gait from motion capture and write the gait file"))
 
@@ -78,10 +78,10 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _simulate(args) -> int:
-    from drake_prosthesis.files import failed_path, write_json, write_npz, write_text
-    from drake_prosthesis.report import format_summary
-    from drake_prosthesis.scenarios import load_scenario
-    from drake_prosthesis.simulation import simulate
+    from drake_prosthesis.common.files import failed_path, write_json, write_npz, write_text
+    from drake_prosthesis.common.report import format_summary
+    from drake_prosthesis.sim.scenarios import load_scenario
+    from drake_prosthesis.sim.simulation import simulate
 
     config = load_scenario(args.scenario, args.config, args.controller, args.steps)
     result = simulate(config, html=args.html is not None, progress=not args.no_progress)
@@ -109,8 +109,8 @@ def _simulate(args) -> int:
 
 
 def _models(args) -> int:
-    from drake_prosthesis.model_generation import write_models
-    from drake_prosthesis.params import load_model_params
+    from drake_prosthesis.models.generation import write_models
+    from drake_prosthesis.models.params import load_model_params
 
     params = load_model_params(args.params)
     for path in write_models(params, args.out):
@@ -119,8 +119,8 @@ def _models(args) -> int:
 
 
 def _diagram(args) -> int:
-    from drake_prosthesis.diagram import build_diagram
-    from drake_prosthesis.scenarios import load_scenario, scenario_names
+    from drake_prosthesis.sim.diagram import build_diagram
+    from drake_prosthesis.sim.scenarios import load_scenario, scenario_names
     from drake_prosthesis.viz.block_diagram import write_block_diagram
 
     if args.all and args.scenario is not None:
@@ -134,7 +134,7 @@ def _diagram(args) -> int:
 
 
 def _compare(args) -> int:
-    from drake_prosthesis.compare import format_claims, format_table, run_compare
+    from drake_prosthesis.experiments.compare import format_claims, format_table, run_compare
 
     results, claims = run_compare(args.scenario, args.out / args.scenario, args.steps,
                                   progress=not args.no_progress)
@@ -146,19 +146,19 @@ def _compare(args) -> int:
 
 
 def _figures(args) -> int:
-    from drake_prosthesis.viz.figures_command import run
+    from drake_prosthesis.experiments.figures_command import run
 
     return run(args)
 
 
 def _gait(args) -> int:
-    from drake_prosthesis.gait.command import run
+    from drake_prosthesis.gait_design.command import run
 
     return run(args)
 
 
 def _robustness(args) -> int:
-    from drake_prosthesis.robustness import run
+    from drake_prosthesis.experiments.robustness import run
 
     return run(args)
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from drake_prosthesis.model_generation import model_path
-from drake_prosthesis.params import ModelParams
-from drake_prosthesis.planar_model import PlanarModel
+from drake_prosthesis.models.generation import model_path
+from drake_prosthesis.models.params import ModelParams
+from drake_prosthesis.plant.planar_model import PlanarModel
 
 
 def load(model: str, config: str) -> PlanarModel:

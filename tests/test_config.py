@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 
 from drake_prosthesis.cli import main
-from drake_prosthesis.params import ModelParams
-from drake_prosthesis.scenarios import ScenarioConfig, load_scenario, scenario_names
+from drake_prosthesis.models.params import ModelParams
+from drake_prosthesis.sim.scenarios import ScenarioConfig, load_scenario, scenario_names
 
 
 def _dataclasses(root: type) -> set[type]:

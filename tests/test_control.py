@@ -11,7 +11,7 @@ from drake_prosthesis.control.res_clf import RESCLF
 from drake_prosthesis.gait.gait_file import DomainGait
 from drake_prosthesis.gait.outputs import output_terms
 from drake_prosthesis.gait.phase_variable import stance_leg_angle
-from drake_prosthesis.subsystem import ProsthesisSubsystem
+from drake_prosthesis.plant.subsystem import ProsthesisSubsystem
 
 
 @pytest.mark.parametrize("n, eps", [(1, 0.1), (1, 0.05), (2, 0.2)])
@@ -92,9 +92,9 @@ def test_qp_respects_torque_limits_with_relaxation(sub_sim):
 def test_human_feedback_linearization_gives_the_commanded_output_acceleration(full_sim):
     """Under u_r of the human controller (and any u_s), ÿ_human = −K_p y − K_d ẏ."""
     from drake_prosthesis.control.human_controller import HumanControlConfig, HumanController
-    from drake_prosthesis.dynamics import solve_constrained
     from drake_prosthesis.gait.gait_file import load_gait
-    from drake_prosthesis.hybrid_plant import PS, HumanProsthesisPlant
+    from drake_prosthesis.plant.dynamics import solve_constrained
+    from drake_prosthesis.plant.hybrid_plant import PS, HumanProsthesisPlant
 
     plant = HumanProsthesisPlant(full_sim)
     gait = load_gait()

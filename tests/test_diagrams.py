@@ -21,9 +21,9 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Adder, ConstantVectorSource, Gain
 
 from drake_prosthesis.cli import main
-from drake_prosthesis.diagram import build_diagram
-from drake_prosthesis.errors import UserError
-from drake_prosthesis.scenarios import load_scenario, scenario_names
+from drake_prosthesis.common.errors import UserError
+from drake_prosthesis.sim.diagram import build_diagram
+from drake_prosthesis.sim.scenarios import load_scenario, scenario_names
 from drake_prosthesis.viz.block_diagram import (
     block_diagram_files,
     graphviz_version,

@@ -8,12 +8,12 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 
 from conftest import random_state
-from drake_prosthesis.constraints import InterfaceConstraint, JointLock, PointContact
-from drake_prosthesis.dynamics import constraint_force_eq3, dynamics_terms, solve_constrained
-from drake_prosthesis.impact_map import impact_map
-from drake_prosthesis.model_generation import generate_urdf
-from drake_prosthesis.params import ModelParams
-from drake_prosthesis.subsystem import (
+from drake_prosthesis.models.generation import generate_urdf
+from drake_prosthesis.models.params import ModelParams
+from drake_prosthesis.plant.constraints import InterfaceConstraint, JointLock, PointContact
+from drake_prosthesis.plant.dynamics import constraint_force_eq3, dynamics_terms, solve_constrained
+from drake_prosthesis.plant.impact_map import impact_map
+from drake_prosthesis.plant.subsystem import (
     ProsthesisSubsystem,
     subsystem_state_from_full,
 )
@@ -156,7 +156,7 @@ def test_impact_map_stops_the_foot_conserves_momentum_and_loses_energy(full_sim,
 
 @pytest.mark.parametrize("seed", range(3))
 def test_affine_response_matches_the_constrained_solution(full_sim, seed):
-    from drake_prosthesis.dynamics import affine_in_torque
+    from drake_prosthesis.plant.dynamics import affine_in_torque
     q, v = random_state(full_sim, seed)
     u = np.random.default_rng(seed).normal(scale=30, size=full_sim.B.shape[1])
     cons = _stance(full_sim, q, v)

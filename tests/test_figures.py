@@ -13,8 +13,8 @@ import argparse
 import pytest
 
 from drake_prosthesis.cli import main
-from drake_prosthesis.errors import UserError
-from drake_prosthesis.viz.figures_command import load_results, paper_figures, run_variants
+from drake_prosthesis.common.errors import UserError
+from drake_prosthesis.experiments.figures_command import load_results, paper_figures, run_variants
 
 #: Stem → axes: Fig. 3's four outputs, Fig. 4b's four force components, Fig. 5
 #: against time: one panel per controller but -ff, Fig. 6: V̇ and the torque.
@@ -85,6 +85,6 @@ def test_figures_without_logs_is_a_one_line_error(tmp_path, capsys):
     with pytest.raises(UserError, match="knows scenarios"):
         run_variants("passive", 1, None, progress=False)
     args = argparse.Namespace(log_dir=tmp_path, steps=2, scenario="paper-sim")
-    from drake_prosthesis.viz.figures_command import run
+    from drake_prosthesis.experiments.figures_command import run
     with pytest.raises(UserError, match="--steps"):
         run(args)

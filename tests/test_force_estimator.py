@@ -10,10 +10,10 @@ from pydrake.systems.primitives import ConstantVectorSource
 from drake_prosthesis.estimation.force_estimator import ForceEstimator
 from drake_prosthesis.gait.gait_file import DomainGait, Gait
 from drake_prosthesis.hardware.ideal_sensors import IdealSensors
-from drake_prosthesis.hybrid_plant import HumanProsthesisPlant, PlantConfig
-from drake_prosthesis.scenarios import InitialPose
-from drake_prosthesis.simulation import initial_state
-from drake_prosthesis.subsystem import ProsthesisSubsystem
+from drake_prosthesis.plant.hybrid_plant import HumanProsthesisPlant, PlantConfig
+from drake_prosthesis.plant.subsystem import ProsthesisSubsystem
+from drake_prosthesis.sim.scenarios import InitialPose
+from drake_prosthesis.sim.simulation import initial_state
 
 
 class _HeldContactTerm(LeafSystem):

@@ -18,12 +18,11 @@ import pytest
 from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 
 from drake_prosthesis.cli import main
-from drake_prosthesis.constraints import InterfaceConstraint, PointContact
-from drake_prosthesis.dynamics import solve_constrained
-from drake_prosthesis.errors import UserError
+from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.gait.bezier import bezier
 from drake_prosthesis.gait.gait_file import DEFAULT_GAIT_FILE, load_gait
-from drake_prosthesis.gait.mocap import (
+from drake_prosthesis.gait.phase_variable import phase
+from drake_prosthesis.gait_design.mocap import (
     CSV_COLUMNS,
     angle_csv_text,
     default_marker_file,
@@ -31,17 +30,18 @@ from drake_prosthesis.gait.mocap import (
     load_human_gait,
     read_marker_table,
 )
-from drake_prosthesis.gait.optimization import (
+from drake_prosthesis.gait_design.optimization import (
     OUTPUTS,
     GaitOptions,
     GaitProblem,
 )
-from drake_prosthesis.gait.phase_variable import phase
-from drake_prosthesis.gait.pinned_model import PinnedModel
-from drake_prosthesis.gait.verification import outputs_on_curve
-from drake_prosthesis.impact_map import impact_map
-from drake_prosthesis.params import ModelParams
-from drake_prosthesis.subsystem import subsystem_state_from_full
+from drake_prosthesis.gait_design.pinned_model import PinnedModel
+from drake_prosthesis.gait_design.verification import outputs_on_curve
+from drake_prosthesis.models.params import ModelParams
+from drake_prosthesis.plant.constraints import InterfaceConstraint, PointContact
+from drake_prosthesis.plant.dynamics import solve_constrained
+from drake_prosthesis.plant.impact_map import impact_map
+from drake_prosthesis.plant.subsystem import subsystem_state_from_full
 
 CSV = Path(__file__).parent / "data" / "winter_angles.csv"
 TOL = 1e-6

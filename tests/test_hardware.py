@@ -13,10 +13,8 @@ from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from conftest import random_state
-from drake_prosthesis.config_io import load_typed
-from drake_prosthesis.constraints import InterfaceConstraint, PointContact, stack
-from drake_prosthesis.errors import UserError
-from drake_prosthesis.faults import Fault, FaultConfig
+from drake_prosthesis.common.config_io import load_typed
+from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.gait.gait_file import DomainGait, Gait
 from drake_prosthesis.hardware.base_kinematics import (
     flat_foot_pitch,
@@ -29,14 +27,16 @@ from drake_prosthesis.hardware.encoder import (
     joint_resolution,
     quantize,
 )
+from drake_prosthesis.hardware.faults import Fault, FaultConfig
 from drake_prosthesis.hardware.hardware_config import HardwareConfig
 from drake_prosthesis.hardware.hardware_sensors import HardwareSensors
 from drake_prosthesis.hardware.ideal_sensors import IdealSensors
 from drake_prosthesis.hardware.motor import MotorDrive
-from drake_prosthesis.hybrid_plant import PNS, PS, HumanProsthesisPlant, PlantConfig
-from drake_prosthesis.params import ProsthesisParams
-from drake_prosthesis.planar_model import PlanarModel
-from drake_prosthesis.subsystem import SOCKET_FRAME, subsystem_state_from_full
+from drake_prosthesis.models.params import ProsthesisParams
+from drake_prosthesis.plant.constraints import InterfaceConstraint, PointContact, stack
+from drake_prosthesis.plant.hybrid_plant import PNS, PS, HumanProsthesisPlant, PlantConfig
+from drake_prosthesis.plant.planar_model import PlanarModel
+from drake_prosthesis.plant.subsystem import SOCKET_FRAME, subsystem_state_from_full
 
 T = 0.005  # the default 200 Hz tick
 #: Counts per motor revolution of a (practically) infinite-resolution encoder:

@@ -5,21 +5,21 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from drake_prosthesis.anthropometrics import (
+from drake_prosthesis.cli import main
+from drake_prosthesis.models.anthropometrics import (
     HAT_LENGTH_FRACTION,
     SHANK_LENGTH_FRACTION,
     THIGH_LENGTH_FRACTION,
     read_winter_table,
 )
-from drake_prosthesis.cli import main
-from drake_prosthesis.model_generation import (
+from drake_prosthesis.models.generation import (
     CONFIGS,
     MODELS,
     REPO_MODELS_DIR,
     generate_urdf,
     model_filename,
 )
-from drake_prosthesis.params import ModelParams
+from drake_prosthesis.models.params import ModelParams
 
 P = ModelParams()
 H, M = P.subject.height_m, P.subject.mass_kg
@@ -121,5 +121,5 @@ def test_bad_parameter_file_is_one_line_exit_2(tmp_path, capsys, content, messag
 
 
 def test_default_parameter_file_holds_the_code_defaults():
-    from drake_prosthesis.params import DEFAULT_PARAMS_FILE, load_model_params
+    from drake_prosthesis.models.params import DEFAULT_PARAMS_FILE, load_model_params
     assert load_model_params(DEFAULT_PARAMS_FILE) == ModelParams()

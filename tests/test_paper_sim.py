@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 from drake_prosthesis.cli import main
-from drake_prosthesis.compare import VARIANTS
-from drake_prosthesis.scenarios import load_scenario
-from drake_prosthesis.simulation import simulate
+from drake_prosthesis.experiments.compare import VARIANTS
+from drake_prosthesis.sim.scenarios import load_scenario
+from drake_prosthesis.sim.simulation import simulate
 
 STEPS = 20
 
@@ -55,7 +55,7 @@ def test_fixed_force_model_overestimates_torque_authority(runs):
     model's ∂ÿ/∂u_s is that of the light prosthesis alone; in the closed loop the
     human's reaction through F_f makes it hundreds of times smaller, so each tick
     corrects only a small fraction of the acceleration error."""
-    from drake_prosthesis.analysis import torque_authority
+    from drake_prosthesis.experiments.analysis import torque_authority
     ratio = torque_authority(load_scenario("paper-sim"), t=0.05)
     assert ratio.model / ratio.closed_loop > 100
 

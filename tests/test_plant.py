@@ -11,9 +11,9 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from drake_prosthesis.cli import main
-from drake_prosthesis.hybrid_plant import PNS, PS, HumanProsthesisPlant, PlantConfig
-from drake_prosthesis.scenarios import InitialPose, load_scenario
-from drake_prosthesis.simulation import initial_state, simulate
+from drake_prosthesis.plant.hybrid_plant import PNS, PS, HumanProsthesisPlant, PlantConfig
+from drake_prosthesis.sim.scenarios import InitialPose, load_scenario
+from drake_prosthesis.sim.simulation import initial_state, simulate
 
 
 def _zero_torque_sim(model, plant_config: PlantConfig, pose: InitialPose, accuracy=1e-7,
@@ -144,7 +144,7 @@ def test_diagram_cli_writes_dot(tmp_path):
 def test_same_config_gives_identical_logs():
     """Determinism: two runs of one config (noise, a seed, a sensor fault) produce
     bit-identical logs, every one of them; another seed does not."""
-    from drake_prosthesis.faults import Fault
+    from drake_prosthesis.hardware.faults import Fault
     config = load_scenario("paper-hardware", controller="id-clf-qp-fest", steps=1)
     config.max_sim_time_s = 0.3
     config.hardware.encoder_noise_rad = 1e-3

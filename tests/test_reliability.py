@@ -16,16 +16,16 @@ import numpy as np
 import pytest
 
 from drake_prosthesis.cli import main
+from drake_prosthesis.common.files import atomic_write_bytes, failed_path
 from drake_prosthesis.control.prosthesis_controller import diagnostic
-from drake_prosthesis.diagram import build_diagram
-from drake_prosthesis.disturbance import PUSH_FRAME, PushConfig, TorsoPush
-from drake_prosthesis.files import atomic_write_bytes, failed_path
 from drake_prosthesis.gait.gait_file import DEFAULT_GAIT_FILE, load_gait
-from drake_prosthesis.hybrid_plant import PS
-from drake_prosthesis.model_error import ModelError, true_plant_params
-from drake_prosthesis.params import ModelParams
-from drake_prosthesis.scenarios import load_scenario
-from drake_prosthesis.simulation import simulate
+from drake_prosthesis.models.model_error import ModelError, true_plant_params
+from drake_prosthesis.models.params import ModelParams
+from drake_prosthesis.plant.hybrid_plant import PS
+from drake_prosthesis.sim.diagram import build_diagram
+from drake_prosthesis.sim.disturbance import PUSH_FRAME, PushConfig, TorsoPush
+from drake_prosthesis.sim.scenarios import load_scenario
+from drake_prosthesis.sim.simulation import simulate
 
 REPO = Path(__file__).resolve().parent.parent
 GAIT_TEXT = DEFAULT_GAIT_FILE.read_text()
@@ -137,7 +137,7 @@ FAULTS = [
 
 
 def _faulted_run(controller: str):
-    from drake_prosthesis.faults import Fault
+    from drake_prosthesis.hardware.faults import Fault
 
     config = load_scenario("paper-hardware", controller=controller, steps=2)
     config.max_sim_time_s = 0.7
@@ -194,8 +194,8 @@ def test_torque_is_finite_and_inside_its_limits_on_every_tick(faulted_pd, contro
 def test_a_qp_posed_with_a_nan_force_is_not_solved_and_sends_no_torque():
     """Drake aborts on non-finite QP coefficients: the QP must not reach it."""
     from drake_prosthesis.control.id_clf_qp import NOT_FINITE
-    from drake_prosthesis.simulation import gait_initial_state
-    from drake_prosthesis.subsystem import subsystem_state_from_full
+    from drake_prosthesis.plant.subsystem import subsystem_state_from_full
+    from drake_prosthesis.sim.simulation import gait_initial_state
 
     built = build_diagram(load_scenario("paper-sim", controller="id-clf-qp-fest"))
     q0, v0, _ = gait_initial_state(built.plant, built.gait)

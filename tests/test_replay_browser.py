@@ -2,7 +2,7 @@
 
 The browser tests open the HTML that ``drake-prosthesis simulate --scenario
 passive --html`` writes, in Debian's Chromium driven over the DevTools
-protocol (``drake_prosthesis.viz.screenshots``), and check that it loads
+protocol (``tools.screenshots``), and check that it loads
 without script errors, that the walker, ground, contact marker and F_f arrow
 are on screen, and that the overlay animates with the bodies. They skip only
 when no Chromium is installed.
@@ -17,13 +17,13 @@ import pytest
 from pydrake.geometry import Meshcat
 
 from drake_prosthesis.cli import main
-from drake_prosthesis.diagram import build_diagram
-from drake_prosthesis.hybrid_plant import PNS, PS
-from drake_prosthesis.planar_model import PlanarModel
-from drake_prosthesis.scenarios import InitialPose, load_scenario
-from drake_prosthesis.simulation import initial_state
+from drake_prosthesis.plant.hybrid_plant import PNS, PS
+from drake_prosthesis.plant.planar_model import PlanarModel
+from drake_prosthesis.sim.diagram import build_diagram
+from drake_prosthesis.sim.scenarios import InitialPose, load_scenario
+from drake_prosthesis.sim.simulation import initial_state
 from drake_prosthesis.viz.replay_overlay import ArrowStyle
-from drake_prosthesis.viz.screenshots import (
+from tools.screenshots import (
     HeadlessChromium,
     find_chromium,
     load_replay,

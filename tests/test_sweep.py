@@ -147,7 +147,7 @@ def test_default_study_and_runs_are_picklable():
 
 def test_run_config_sets_subject_seed_and_model_error(tmp_path):
     """The axes reach the run's ScenarioConfig (the true plant scaled, the controllers not)."""
-    from drake_prosthesis.params import load_model_params
+    from drake_prosthesis.models.params import load_model_params
     from drake_prosthesis.study.runner import scenario_for
 
     spec = tmp_path / "s.yaml"
@@ -163,7 +163,7 @@ def test_run_config_sets_subject_seed_and_model_error(tmp_path):
 
 
 def test_failed_gait_is_cached_and_reported(tmp_path, monkeypatch):
-    from drake_prosthesis.gait.optimization import GaitOptions
+    from drake_prosthesis.gait_design.optimization import GaitOptions
     from drake_prosthesis.study.gaits import GaitFailed, gait_key, subject_gait, subject_params
 
     monkeypatch.setenv("DRAKE_PROSTHESIS_GAIT_CACHE", str(tmp_path))
@@ -174,7 +174,7 @@ def test_failed_gait_is_cached_and_reported(tmp_path, monkeypatch):
 
 
 def test_gait_targets_scale_by_dynamic_similarity():
-    from drake_prosthesis.gait.mocap import load_human_gait
+    from drake_prosthesis.gait_design.mocap import load_human_gait
     from drake_prosthesis.study.gaits import scaled_human_gait
 
     human = load_human_gait()

@@ -19,10 +19,10 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from drake_prosthesis.dynamics import affine_in_torque
 from drake_prosthesis.gait.gait_file import Gait
 from drake_prosthesis.gait.outputs import output_terms
-from drake_prosthesis.hybrid_plant import DOMAINS, HumanProsthesisPlant
+from drake_prosthesis.plant.dynamics import affine_in_torque
+from drake_prosthesis.plant.hybrid_plant import DOMAINS, HumanProsthesisPlant
 
 
 @dc.dataclass
@@ -36,7 +36,7 @@ class HumanControlConfig:
     rate_hz: float = 1000.0
 
     def validate(self, path: str) -> None:
-        from drake_prosthesis.errors import UserError
+        from drake_prosthesis.common.errors import UserError
         if self.rate_hz < 0:
             raise UserError(f"{path}rate_hz must be >= 0 (0 = continuous)")
 

@@ -25,11 +25,11 @@ import time
 import numpy as np
 from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
 
-from drake_prosthesis.constraints import stack
 from drake_prosthesis.control.res_clf import RESCLF
 from drake_prosthesis.gait.gait_file import DomainGait
 from drake_prosthesis.gait.outputs import OutputTerms, output_terms
-from drake_prosthesis.subsystem import ProsthesisSubsystem
+from drake_prosthesis.plant.constraints import stack
+from drake_prosthesis.plant.subsystem import ProsthesisSubsystem
 
 OSQP_SOLVED = 1  # OSQP's status_val for "solved" ("solved inaccurate" also reports success)
 #: Status of a tick whose coefficients are not finite (a NaN force or state):

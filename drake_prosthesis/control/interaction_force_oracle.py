@@ -21,10 +21,10 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from drake_prosthesis.control.human_controller import HumanController
 from drake_prosthesis.control.res_clf import RESCLF
-from drake_prosthesis.dynamics import affine_in_torque
 from drake_prosthesis.gait.gait_file import Gait
 from drake_prosthesis.gait.outputs import output_terms
-from drake_prosthesis.hybrid_plant import DOMAINS, HumanProsthesisPlant
+from drake_prosthesis.plant.dynamics import affine_in_torque
+from drake_prosthesis.plant.hybrid_plant import DOMAINS, HumanProsthesisPlant
 
 
 class InteractionForceOracle(LeafSystem):

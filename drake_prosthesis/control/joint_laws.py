@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from drake_prosthesis.gait.bezier import desired_outputs
-from drake_prosthesis.planar_model import PlanarModel
+from drake_prosthesis.plant.planar_model import PlanarModel
 
 
 def pd_torque(y: np.ndarray, y_dot: np.ndarray, kp: float, kd: float) -> np.ndarray:

@@ -29,7 +29,8 @@ import numpy as np
 from pydrake.common.containers import namedview
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from drake_prosthesis.config_io import require_positive
+from drake_prosthesis.common.config_io import require_positive
+from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.control.id_clf_qp import IDCLFQP, QPWeights
 from drake_prosthesis.control.joint_laws import (
     pd_torque,
@@ -37,12 +38,11 @@ from drake_prosthesis.control.joint_laws import (
     swing_outputs,
 )
 from drake_prosthesis.control.res_clf import RESCLF
-from drake_prosthesis.errors import UserError
-from drake_prosthesis.faults import FaultConfig, InjectedSoftwareFault
 from drake_prosthesis.gait.gait_file import Gait
 from drake_prosthesis.gait.outputs import output_terms
-from drake_prosthesis.hybrid_plant import PS
-from drake_prosthesis.subsystem import ProsthesisSubsystem
+from drake_prosthesis.hardware.faults import FaultConfig, InjectedSoftwareFault
+from drake_prosthesis.plant.hybrid_plant import PS
+from drake_prosthesis.plant.subsystem import ProsthesisSubsystem
 
 STANCE_LAWS = ("pd", "id-clf-qp", "id-clf-qp-ff", "id-clf-qp-fest")
 SWING_LAWS = ("feedback-linearization", "pd")

@@ -20,7 +20,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
-from drake_prosthesis.planar_model import PlanarModel
+from drake_prosthesis.plant.planar_model import PlanarModel
 
 
 def residual_dynamics(model: PlanarModel, q_prev: np.ndarray, v_prev: np.ndarray,

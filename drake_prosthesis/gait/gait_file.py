@@ -11,9 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_prosthesis.config_io import dump_typed, load_typed
-from drake_prosthesis.errors import UserError
-from drake_prosthesis.files import write_text
+from drake_prosthesis.common.config_io import dump_typed, load_typed
+from drake_prosthesis.common.errors import UserError
+from drake_prosthesis.common.files import write_text
 from drake_prosthesis.gait.bezier import BezierCurves
 
 PHASE_DEFINITION = (

@@ -22,7 +22,7 @@ import numpy as np
 
 from drake_prosthesis.gait.bezier import BezierCurves, desired_outputs
 from drake_prosthesis.gait.phase_variable import phase
-from drake_prosthesis.planar_model import PlanarModel
+from drake_prosthesis.plant.planar_model import PlanarModel
 
 
 @dc.dataclass

@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from drake_prosthesis.planar_model import PlanarModel
+from drake_prosthesis.plant.planar_model import PlanarModel
 
 SOCKET = "prosthesis_thigh"
 

@@ -34,8 +34,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from drake_prosthesis.planar_model import PlanarModel
-from drake_prosthesis.subsystem import SubsystemState
+from drake_prosthesis.plant.planar_model import PlanarModel
+from drake_prosthesis.plant.subsystem import SubsystemState
 
 SOLE = "prosthesis_sole"
 FOOT = "prosthesis_foot"

@@ -16,8 +16,8 @@ a noise-free, latency-free 200 Hz prosthesis.
 import dataclasses as dc
 import math
 
-from drake_prosthesis.config_io import require_positive
-from drake_prosthesis.errors import UserError
+from drake_prosthesis.common.config_io import require_positive
+from drake_prosthesis.common.errors import UserError
 
 #: "difference": (θ_k − θ_{k−1}) / T of the encoder readings; "filtered": that
 #: difference through a first-order low-pass (a motion controller's estimate).

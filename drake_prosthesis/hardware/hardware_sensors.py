@@ -48,8 +48,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
-from drake_prosthesis.errors import UserError
-from drake_prosthesis.faults import FaultConfig
+from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.gait.gait_file import Gait
 from drake_prosthesis.gait.phase_variable import phase
 from drake_prosthesis.hardware.base_kinematics import (
@@ -59,11 +58,12 @@ from drake_prosthesis.hardware.base_kinematics import (
     swing_base_state,
 )
 from drake_prosthesis.hardware.encoder import encoder_counts, joint_angle, joint_resolution
+from drake_prosthesis.hardware.faults import FaultConfig
 from drake_prosthesis.hardware.hardware_config import HardwareConfig
-from drake_prosthesis.hybrid_plant import PS
-from drake_prosthesis.params import ProsthesisParams
-from drake_prosthesis.planar_model import PlanarModel
-from drake_prosthesis.subsystem import PROSTHESIS_JOINTS, SOCKET_FRAME
+from drake_prosthesis.models.params import ProsthesisParams
+from drake_prosthesis.plant.hybrid_plant import PS
+from drake_prosthesis.plant.planar_model import PlanarModel
+from drake_prosthesis.plant.subsystem import PROSTHESIS_JOINTS, SOCKET_FRAME
 
 #: Fraction of a period within which a time counts as the next tick.
 _TICK_TOLERANCE = 1e-6

@@ -14,8 +14,8 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from drake_prosthesis.gait.gait_file import Gait
 from drake_prosthesis.gait.phase_variable import phase
-from drake_prosthesis.planar_model import PlanarModel
-from drake_prosthesis.subsystem import subsystem_state_from_full
+from drake_prosthesis.plant.planar_model import PlanarModel
+from drake_prosthesis.plant.subsystem import subsystem_state_from_full
 
 
 class IdealSensors(LeafSystem):

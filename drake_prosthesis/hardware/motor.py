@@ -20,8 +20,8 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from drake_prosthesis.hardware.hardware_config import HardwareConfig
-from drake_prosthesis.params import ProsthesisParams
-from drake_prosthesis.planar_model import PlanarModel
+from drake_prosthesis.models.params import ProsthesisParams
+from drake_prosthesis.plant.planar_model import PlanarModel
 
 #: A command within this fraction of the limit counts as saturated.
 _AT_LIMIT = 1e-9

@@ -18,7 +18,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from drake_prosthesis.errors import UserError
+from drake_prosthesis.common.errors import UserError
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -48,14 +48,14 @@ def _spec_text(spec) -> str:
     """The spec as YAML, without the fault-injection knob (a resume may drop it)."""
     import dataclasses as dc
 
-    from drake_prosthesis.config_io import dump_typed
+    from drake_prosthesis.common.config_io import dump_typed
 
     return dump_typed(dc.replace(spec, faults=[]))
 
 
 def prepare_out(spec, out: Path, resume: bool) -> Path:
     """Creates ``out`` with the spec's copy; a resume must be of the same spec."""
-    from drake_prosthesis.files import write_text
+    from drake_prosthesis.common.files import write_text
 
     saved, results = out / "spec.yaml", out / "results.csv"
     text = _spec_text(spec)

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_prosthesis.files import atomic_write_bytes, write_json, write_text
+from drake_prosthesis.common.files import atomic_write_bytes, write_json, write_text
 from drake_prosthesis.study.table import read_results
 
 

@@ -11,8 +11,8 @@ import io
 import os
 from pathlib import Path
 
-from drake_prosthesis.errors import UserError
-from drake_prosthesis.files import atomic_write_bytes
+from drake_prosthesis.common.errors import UserError
+from drake_prosthesis.common.files import atomic_write_bytes
 
 
 class ResultsTable:

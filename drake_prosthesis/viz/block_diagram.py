@@ -24,7 +24,7 @@ from pathlib import Path
 
 from pydrake.systems.framework import Diagram
 
-from drake_prosthesis.files import atomic_write_bytes, write_text
+from drake_prosthesis.common.files import atomic_write_bytes, write_text
 
 # Lines of Drake's DOT that carry system ids (never the HTML label lines).
 _GRAPH = re.compile(r"^digraph _(\d+) \{$")

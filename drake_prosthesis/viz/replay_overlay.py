@@ -38,7 +38,7 @@ from pydrake.geometry import Cylinder, Meshcat, MeshcatCone, Rgba, Sphere
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
-from drake_prosthesis.planar_model import PlanarModel
+from drake_prosthesis.plant.planar_model import PlanarModel
 
 #: The socket: F_f acts on the prosthesis at this body frame, expressed in it.
 SOCKET_FRAME = "prosthesis_thigh"

@@ -1,4 +1,4 @@
-# Model parameters for `drake-prosthesis models` (the defaults of drake_prosthesis.params).
+# Model parameters for `drake-prosthesis models` (the defaults of drake_prosthesis.models.params).
 # Human: Winter (2009) segment fractions scale height and mass.
 subject:
   height_m: 1.75

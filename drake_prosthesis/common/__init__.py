@@ -1,0 +1,1 @@
+"""Shared plumbing: typed config I/O, user errors, atomic files, summary tables."""

@@ -1,0 +1,1 @@
+"""Models from parameters: Winter's anthropometrics, the AMPRO3 prosthesis, URDF generation, model error."""

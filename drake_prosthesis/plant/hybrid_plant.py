@@ -1,0 +1,260 @@
+"""The hybrid human-prosthesis plant as a Drake LeafSystem (paper §II, §IV).
+
+Continuous state x = (q, q̇) of the full-order model; the hybrid part is a
+discrete state vector (``HybridState``): the domain (ps = prosthesis stance,
+pns = prosthesis non-stance), the stance foot's anchor on the ground, the
+step count and a fall flag. In each domain the interface and the stance foot
+are holonomic constraints (eq. 1-2), solved with eq. 3 in a cache entry that
+the derivatives and the F_f / λ_g outputs share.
+
+Events, in the style of Drake's ``examples/compass_gait``:
+
+* **foot strike** — a witness ``max(z_swing, ℓ_min − (x_swing − x_stance))``
+  crossing zero (the swing foot reaches the ground past a minimum step
+  length, so mid-swing scuffing cannot fire it); its unrestricted-update
+  reset applies the rigid impact map and switches ps ↔ pns.
+* **fall** — a witness on the lowest of the hip, the shoulder and the knees
+  (hip or torso too low, or a knee on the ground); its reset raises the fall
+  flag, which the simulation loop turns into a clean stop.
+"""
+
+
+import dataclasses as dc
+
+import numpy as np
+from pydrake.common.containers import namedview
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import (
+    BasicVector,
+    LeafSystem,
+    UnrestrictedUpdateEvent,
+    ValueProducer,
+    WitnessFunctionDirection,
+)
+
+from drake_prosthesis.plant.constraints import InterfaceConstraint, PointContact
+from drake_prosthesis.plant.dynamics import ConstrainedSolution, solve_constrained
+from drake_prosthesis.plant.impact_map import impact_map
+from drake_prosthesis.plant.planar_model import PlanarModel
+
+DOMAINS = ("ps", "pns")
+PS, PNS = 0, 1
+HybridState = namedview("HybridState", ["domain", "stance_x", "stance_z", "steps", "fell",
+                                        "t_last_impact", "t_fall", "fall_cause"])
+#: What a fall is, in the order of ``fall_cause``: the hip (torso frame
+#: origin) or the shoulder below the hip limit, or a knee on the ground.
+FALL_CAUSES = ("hip too low", "torso too low", "left knee on the ground",
+               "prosthesis knee on the ground")
+FALL_POINTS = ("shoulder", "left_shank", "prosthesis_shank")
+
+
+@dc.dataclass
+class PlantConfig:
+    """Hybrid-plant settings; defaults reproduce the paper's simulation."""
+
+    #: Foot point that contacts the ground ("sole": point feet).
+    contact_point: str = "sole"
+    #: Swing foot must be this far ahead of the stance foot for a strike (m).
+    min_step_length_m: float = 0.15
+    #: Baumgarte rate α (1/s) pulling constraint drift back; 0 disables.
+    baumgarte_rate: float = 10.0
+    #: A fall: the hip below this fraction of its standing height.
+    fall_hip_height_fraction: float = 0.6
+
+    def validate(self, path: str) -> None:
+        from drake_prosthesis.common.errors import UserError
+        if self.min_step_length_m < 0 or self.baumgarte_rate < 0:
+            raise UserError(f"{path}min_step_length_m and baumgarte_rate must be >= 0")
+        if not 0 < self.fall_hip_height_fraction < 1:
+            raise UserError(f"{path}fall_hip_height_fraction must lie in (0, 1)")
+
+
+class HumanProsthesisPlant(LeafSystem):
+    """The two-domain hybrid plant of the full-order model.
+
+    Inputs: ``u_r`` (human torques, m_r) and ``u_s`` (prosthesis torques, m_s);
+    optional ``external_force`` (a generalized force, nv: a disturbance such
+    as a push; zero when left unconnected).
+    Outputs: ``x`` (q, q̇), ``q``, ``domain`` (0 = ps, 1 = pns), ``F_f``
+    (interaction wrench F_x, F_z, M_y on the prosthesis at the socket, socket
+    frame), ``lambda_g`` (ground force on the stance foot, world x, z),
+    ``constraint_residual`` (max |h|, max |J_h q̇|), ``steps``.
+    """
+
+    def __init__(self, model: PlanarModel, config: PlantConfig | None = None):
+        super().__init__()
+        self.model = model
+        self.config = config or PlantConfig()
+        names = model.actuator_names()
+        self.human_actuators = [n for n in names if not n.startswith("prosthesis_")]
+        self.prosthesis_actuators = [n for n in names if n.startswith("prosthesis_")]
+        self._u_r_idx = [names.index(n) for n in self.human_actuators]
+        self._u_s_idx = [names.index(n) for n in self.prosthesis_actuators]
+        self.feet = {PS: f"prosthesis_{self.config.contact_point}",
+                     PNS: f"left_{self.config.contact_point}"}
+        self.nq, self.nv = model.nq, model.nv
+
+        self._xc = self.DeclareContinuousState(model.nq, model.nv, 0)
+        self._xd = self.DeclareDiscreteState(len(HybridState._fields))
+        self.u_r_port = self.DeclareVectorInputPort("u_r", len(self.human_actuators))
+        self.u_s_port = self.DeclareVectorInputPort("u_s", len(self.prosthesis_actuators))
+        # Optional: a generalized force from a disturbance (zero when unconnected).
+        self.external_port = self.DeclareVectorInputPort("external_force", model.nv)
+        self._solution = self.DeclareCacheEntry(
+            "constrained dynamics (eq. 3)",
+            ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._calc_solution))
+
+        xc_only = {self.xc_ticket()}
+        self.DeclareVectorOutputPort("x", model.nq + model.nv, self._output_x, xc_only)
+        self.DeclareVectorOutputPort("q", model.nq, self._output_q, xc_only)
+        self.DeclareVectorOutputPort("domain", 1, self._output_domain, {self.xd_ticket()})
+        self.DeclareVectorOutputPort("steps", 1, self._output_steps, {self.xd_ticket()})
+        self.DeclareVectorOutputPort("F_f", 3, self._output_F_f)
+        self.DeclareVectorOutputPort("lambda_g", 2, self._output_lambda_g)
+        self.DeclareVectorOutputPort("constraint_residual", 2, self._output_residual)
+
+        self._strike = self.MakeWitnessFunction(
+            "foot strike", WitnessFunctionDirection.kPositiveThenNonPositive, self._strike_guard,
+            UnrestrictedUpdateEvent(self._impact_reset))
+        self._fall = self.MakeWitnessFunction(
+            "fall", WitnessFunctionDirection.kPositiveThenNonPositive, self._fall_guard,
+            UnrestrictedUpdateEvent(self._fall_reset))
+        self.standing_hip_height = self._standing_hip_height()
+
+    # --- state access --------------------------------------------------------
+    def hybrid(self, context) -> HybridState:
+        return HybridState(context.get_discrete_state(0).get_value().copy())
+
+    def qv(self, context) -> tuple[np.ndarray, np.ndarray]:
+        x = context.get_continuous_state_vector().CopyToVector()
+        return x[: self.nq], x[self.nq:]
+
+    def torque_vector(self, u_r: np.ndarray, u_s: np.ndarray) -> np.ndarray:
+        """u in the model's actuator order (the columns of B) from (u_r, u_s)."""
+        u = np.zeros(len(self._u_r_idx) + len(self._u_s_idx))
+        u[self._u_r_idx], u[self._u_s_idx] = u_r, u_s
+        return u
+
+    def actuation(self, context) -> np.ndarray:
+        return self.torque_vector(self.u_r_port.Eval(context), self.u_s_port.Eval(context))
+
+    def constraints(self, domain: int, anchor) -> list:
+        """The holonomic constraints of a domain: interface, then stance foot."""
+        return [InterfaceConstraint(), PointContact(self.feet[domain], tuple(anchor))]
+
+    def set_initial_state(self, context, q: np.ndarray, v: np.ndarray, domain: int) -> None:
+        """Sets (q, q̇) and anchors the stance foot where it is."""
+        context.SetContinuousState(np.concatenate([q, v]))
+        self.model.set_state(q, v)
+        h = HybridState(np.zeros(len(HybridState._fields)))
+        h.domain = domain
+        h.stance_x, h.stance_z = self.model.point_position(self.feet[domain])
+        context.SetDiscreteState(0, h[:])
+
+    def _standing_hip_height(self) -> float:
+        """Hip above the sole with every joint at zero (standing straight)."""
+        q = np.zeros(self.nq)
+        self.model.set_state(q, np.zeros(self.nv))
+        return float(self.model.point_position("torso")[1]
+                     - self.model.point_position(self.feet[PS])[1])
+
+    # --- dynamics ------------------------------------------------------------
+    def _calc_solution(self, context, value) -> None:
+        q, v = self.qv(context)
+        h = self.hybrid(context)
+        constraints = self.constraints(int(h.domain), (h.stance_x, h.stance_z))
+        external = (self.external_port.Eval(context) if self.external_port.HasValue(context)
+                    else None)
+        sol = solve_constrained(self.model, constraints, q, v, self.actuation(context),
+                                self.config.baumgarte_rate, external)
+        value.set_value(sol)
+
+    def solution(self, context) -> ConstrainedSolution:
+        return self._solution.Eval(context)
+
+    def DoCalcTimeDerivatives(self, context, derivatives) -> None:
+        _, v = self.qv(context)
+        derivatives.get_mutable_vector().SetFromVector(
+            np.concatenate([v, self.solution(context).vdot]))
+
+    # --- outputs -------------------------------------------------------------
+    def _output_x(self, context, output: BasicVector) -> None:
+        output.SetFromVector(context.get_continuous_state_vector().CopyToVector())
+
+    def _output_q(self, context, output: BasicVector) -> None:
+        output.SetFromVector(self.qv(context)[0])
+
+    def _output_domain(self, context, output: BasicVector) -> None:
+        output.SetAtIndex(0, self.hybrid(context).domain)
+
+    def _output_steps(self, context, output: BasicVector) -> None:
+        output.SetAtIndex(0, self.hybrid(context).steps)
+
+    def _output_F_f(self, context, output: BasicVector) -> None:
+        output.SetFromVector(self.solution(context).multiplier("F_f"))
+
+    def _output_lambda_g(self, context, output: BasicVector) -> None:
+        output.SetFromVector(self.solution(context).multiplier("lambda_g"))
+
+    def _output_residual(self, context, output: BasicVector) -> None:
+        c = self.solution(context).constraints
+        _, v = self.qv(context)
+        output.SetFromVector([np.abs(c.h).max(), np.abs(c.J @ v).max()])
+
+    # --- hybrid events -------------------------------------------------------
+    def DoGetWitnessFunctions(self, context):
+        return [self._strike, self._fall]
+
+    def swing_and_stance(self, context) -> tuple[np.ndarray, np.ndarray]:
+        q, v = self.qv(context)
+        h = self.hybrid(context)
+        self.model.set_state(q, v)
+        swing = self.model.point_position(self.feet[1 - int(h.domain)])
+        return swing, np.array([h.stance_x, h.stance_z])
+
+    def _strike_guard(self, context) -> float:
+        """≤ 0 when the swing foot is on the ground past the minimum step length."""
+        swing, stance = self.swing_and_stance(context)
+        return max(swing[1] - stance[1],
+                   self.config.min_step_length_m - (swing[0] - stance[0]))
+
+    def _impact_reset(self, context, event, state) -> None:
+        q, v_minus = self.qv(context)
+        h = self.hybrid(context)
+        new = 1 - int(h.domain)
+        self.model.set_state(q, v_minus)
+        anchor = self.model.point_position(self.feet[new])
+        result = impact_map(self.model, self.constraints(new, anchor), q, v_minus)
+        state.get_mutable_continuous_state().SetFromVector(np.concatenate([q, result.v_plus]))
+        h.domain, (h.stance_x, h.stance_z) = new, anchor
+        h.steps += 1
+        h.t_last_impact = context.get_time()
+        state.get_mutable_discrete_state(0).set_value(h[:])
+
+    def fall_margins(self, context) -> np.ndarray:
+        """Heights above their limits, in the order of FALL_CAUSES (≤ 0: fallen)."""
+        q, v = self.qv(context)
+        self.model.set_state(q, v)
+        hip = self.model.point_position("torso")[1]
+        hip_limit = self.config.fall_hip_height_fraction * self.standing_hip_height
+        shoulder, left_knee, prosthesis_knee = (self.model.point_position(p)[1]
+                                                for p in FALL_POINTS)
+        return np.array([hip - hip_limit, shoulder - hip_limit, left_knee, prosthesis_knee])
+
+    def _fall_guard(self, context) -> float:
+        return float(self.fall_margins(context).min())
+
+    def _fall_reset(self, context, event, state) -> None:
+        h = self.hybrid(context)
+        h.fell = 1.0
+        h.t_fall = context.get_time()
+        h.fall_cause = float(np.argmin(self.fall_margins(context)))
+        state.get_mutable_discrete_state(0).set_value(h[:])
+
+    def fall_message(self, context) -> str:
+        """'fell at t = 0.33 s, step 0 (hip too low)' once fallen, else ''."""
+        h = self.hybrid(context)
+        if not h.fell:
+            return ""
+        return (f"fell at t = {h.t_fall:.3f} s, step {int(h.steps)} "
+                f"({FALL_CAUSES[int(h.fall_cause)]})")

@@ -1,0 +1,96 @@
+"""The prosthesis subsystem model of eq. 4-5 and the map T(x) = 𝒳 into it.
+
+    D̄(q̄) q̈̄ + H̄(q̄, q̄̇) = B̄ u_s + J̄_hᵀ(q̄) λ̄_h + J̄_fᵀ(q̄) F_f      (4)
+    J̄_h q̈̄ + J̄̇_h q̄̇ = 0                                              (5)
+
+q̄ = (q̄_B, q_s): the socket's world x, z and pitch, then the prosthesis
+joints. F_f enters through J̄_f, the Jacobian of the socket frame's twist
+expressed in the socket frame, so that F_f = (F_x, F_z, M_y) is the
+wrench the human applies to the prosthesis at the socket in the socket
+frame: the same numbers as the full model's interface multiplier.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+
+import numpy as np
+
+from drake_prosthesis.plant.constraints import PointContact, stack
+from drake_prosthesis.plant.planar_model import PlanarModel
+
+BASE_JOINTS = ("base_x", "base_z", "base_pitch")
+SOCKET_FRAME = "prosthesis_thigh"
+PROSTHESIS_JOINTS = ("prosthesis_knee", "prosthesis_ankle")
+
+
+@dc.dataclass
+class SubsystemState:
+    """q̄, q̄̇ (and q̈̄ when known) of the prosthesis subsystem."""
+
+    q: np.ndarray
+    v: np.ndarray
+    vdot: np.ndarray | None = None
+
+
+class ProsthesisSubsystem:
+    """Eq. 4-5 on the generated ``prosthesis`` model (floating base at the socket)."""
+
+    def __init__(self, model: PlanarModel):
+        self.model = model
+        self.joints = [j for j in PROSTHESIS_JOINTS if model.has_joint(j)]
+        self.q_order = [model.q_index(j) for j in (*BASE_JOINTS, *self.joints)]
+
+    def interaction_jacobian(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """J̄_f(q̄): 3 × η̄, rows (F_x, F_z, M_y) in the socket frame."""
+        self.model.set_state(q, v)
+        return self.model.frame_twist_jacobian(SOCKET_FRAME, expressed_in=SOCKET_FRAME)
+
+    def stance_constraints(self, anchor=(0.0, 0.0), point: str = "prosthesis_sole"):
+        """The stance foot's holonomic constraint of eq. 5 (ps domain)."""
+        return [PointContact(point, anchor)]
+
+    def dynamics_residual(self, s: SubsystemState, u_s: np.ndarray, lam_h: np.ndarray,
+                          F_f: np.ndarray, stance: bool) -> np.ndarray:
+        """D̄ q̈̄ + H̄ − B̄ u_s − J̄_hᵀ λ̄_h − J̄_fᵀ F_f (zero when eq. 4 holds)."""
+        m = self.model
+        m.set_state(s.q, s.v)
+        r = m.mass_matrix() @ s.vdot + m.bias() - m.B @ u_s
+        if stance:
+            c = stack(m, self.stance_constraints(), s.q, s.v)
+            r -= c.J.T @ lam_h
+        return r - self.interaction_jacobian(s.q, s.v).T @ F_f
+
+
+def subsystem_state_from_full(full: PlanarModel, sub: PlanarModel, q: np.ndarray,
+                              v: np.ndarray, vdot: np.ndarray | None = None
+                              ) -> SubsystemState:
+    """T(x): the subsystem's q̄, q̄̇ (and q̈̄) from a full-model state.
+
+    The base is the socket frame's world pose and twist; the prosthesis
+    joints are copied. This is the map the paper's eq. 4-5 are equivalent
+    under; a prosthesis obtains the same numbers from its own sensors.
+    """
+    full.set_state(q, v)
+    qb = np.zeros(sub.nq)
+    vb = np.zeros(sub.nv)
+    p = full.point_position(SOCKET_FRAME)
+    J = full.frame_twist_jacobian(SOCKET_FRAME)
+    base_q = [p[0], p[1], full.frame_pitch(SOCKET_FRAME)]
+    base_v = J @ v
+    for i, joint in enumerate(BASE_JOINTS):
+        qb[sub.q_index(joint)] = base_q[i]
+        vb[sub.v_index(joint)] = base_v[i]
+    joints = [j for j in PROSTHESIS_JOINTS if sub.has_joint(j)]
+    for joint in joints:
+        qb[sub.q_index(joint)] = q[full.q_index(joint)]
+        vb[sub.v_index(joint)] = v[full.v_index(joint)]
+    ab = None
+    if vdot is not None:
+        ab = np.zeros(sub.nv)
+        base_a = J @ vdot + full.frame_bias_acceleration(SOCKET_FRAME)
+        for i, joint in enumerate(BASE_JOINTS):
+            ab[sub.v_index(joint)] = base_a[i]
+        for joint in joints:
+            ab[sub.v_index(joint)] = vdot[full.v_index(joint)]
+    return SubsystemState(qb, vb, ab)

@@ -1,0 +1,145 @@
+"""The paper's claims as numbers, computed from a run's logs (issue: summary keys).
+
+All controller metrics are over the controller's ticks; "stance" is the ps
+domain. ``diagnostics`` rows follow ``prosthesis_controller.Diagnostics``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from drake_prosthesis.control.prosthesis_controller import UNMEASURED_FLAGS
+from drake_prosthesis.control.prosthesis_controller import diagnostic as _field
+from drake_prosthesis.plant.hybrid_plant import PNS, PS
+
+CLF_TOLERANCE = 1e-6
+#: Fault responses listed with their times in the summary (Diagnostics flags).
+FAULT_EVENTS = ("sensor_invalid", "torque_zeroed", "missed_tick", "qp_failed")
+#: At most this many timed fault events in a summary (the logs hold them all).
+MAX_FAULT_EVENTS = 500
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x)))) if len(x) else math.nan
+
+
+def closed_loop_clf_fraction(diag: np.ndarray, period_s: float) -> float | None:
+    """Fraction of consecutive QP stance ticks whose *measured* V decrease meets
+    the RES-CLF rate: V_{k+1} ≤ V_k e^(−(γ/ε) Δt) (+ tolerance).
+
+    The QP's V̇ is its own prediction from the model; this checks what the
+    closed loop actually did, tick to tick (beyond the paper's Fig. 6).
+    """
+    V, bound = _field(diag, "V"), _field(diag, "bound")
+    ok = (_field(diag, "qp_solved") > 0) & (np.round(_field(diag, "domain")) == PS)
+    pairs = ok[:-1] & ok[1:]
+    if not pairs.any():
+        return None
+    V0, V1 = V[:-1][pairs], V[1:][pairs]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rate = np.where(V0 > 0, -bound[:-1][pairs] / V0, 0.0)
+    return float(np.mean(V1 <= V0 * np.exp(-rate * period_s) + CLF_TOLERANCE))
+
+
+def stance_recovery(diag: np.ndarray, threshold_rad: float = math.radians(1.0)) -> dict:
+    """Per stance phase that starts off the trajectory (error ≥ ``threshold_rad``
+    after the first tick): the fraction of the stance elapsed before the knee
+    error first falls below the threshold (the paper's "recovers from this
+    disturbance"); 1 when it never gets there. Empty when no stance starts off.
+    """
+    domain = np.round(_field(diag, "domain"))
+    y = np.abs(_field(diag, "y"))
+    ps = (domain == PS).astype(int)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], ps, [0]])))
+    fractions = []
+    for a, b in zip(edges[::2], edges[1::2], strict=True):
+        if b - a < 5 or y[a + 1] < threshold_rad:
+            continue
+        inside = np.flatnonzero(y[a + 1:b] < threshold_rad)  # skip the fallback tick
+        fractions.append(float(inside[0] + 1) / (b - a) if len(inside) else 1.0)
+    starts = [y[a + 1] for a in edges[::2] if a + 1 < len(y)]
+    result = {"stance_start_error_deg_median":
+              float(np.degrees(np.median(starts))) if starts else None,
+              "stances_starting_off_trajectory": len(fractions)}
+    if fractions:
+        result["stance_recovery_fraction_median"] = float(np.median(fractions))
+        result["stance_recovery_fraction_max"] = float(np.max(fractions))
+    return result
+
+
+def fault_metrics(diag: np.ndarray, t_ticks: np.ndarray, u_s: np.ndarray, period_s: float
+                  ) -> dict:
+    """Counts of the controller's fault responses, and each with its tick's time.
+
+    A tick log row at t holds the outputs of the update made at t − T (the
+    logger publishes before that instant's update), so an event's time is
+    its row's time minus one period.
+    """
+    counts = {f"{name}_ticks": int(np.nansum(_field(diag, name)))
+              for name in ("sensor_invalid", "torque_held", "torque_zeroed", "missed_tick")}
+    events = sorted((float(t_ticks[i]) - period_s, name) for name in FAULT_EVENTS
+                    for i in np.flatnonzero(_field(diag, name) > 0))
+    return {**counts,
+            "torque_nonfinite_ticks": int(np.sum(~np.isfinite(u_s).all(axis=1))),
+            "torque_max_abs_nm": float(np.max(np.abs(u_s))) if len(u_s) else 0.0,
+            "fault_events": [{"t": round(t, 6), "event": name}
+                             for t, name in events[:MAX_FAULT_EVENTS]],
+            "fault_events_total": len(events)}
+
+
+def measured_rows(diag: np.ndarray) -> np.ndarray:
+    """Ticks on which the controller used a measurement (no NaN reading, not missed)."""
+    flags = np.stack([_field(diag, name) for name in UNMEASURED_FLAGS])
+    return ~(flags > 0).any(axis=0)
+
+
+def controller_metrics(logs: dict[str, np.ndarray], steps: int, u_max: np.ndarray,
+                       period_s: float, human_outputs: list[str]) -> dict:
+    """rms tracking, effort, CLF condition, QP statistics, force-estimate accuracy,
+    fault responses. Tracking is over the ticks with a measurement."""
+    diag = logs["diagnostics"]
+    if len(diag) == 0:
+        return {}
+    measured = measured_rows(diag)
+    domain = np.round(_field(diag, "domain"))
+    stance, swing = (domain == PS) & measured, (domain == PNS) & measured
+    y = _field(diag, "y")
+    solved = _field(diag, "qp_solved") > 0
+    clf_ticks = stance & solved
+    vdot, bound = _field(diag, "Vdot"), _field(diag, "bound")
+    u_s = logs["u_s"]
+    u_raw = _field(diag, "u_raw")
+    human = logs.get("human_y", np.zeros((0, len(human_outputs))))
+    rms_tracking = {"prosthesis_knee_stance": math.degrees(_rms(y[stance])),
+                    "prosthesis_knee_swing": math.degrees(_rms(y[swing]))}
+    for i, name in enumerate(human_outputs):
+        rms_tracking[name] = math.degrees(_rms(human[:, i])) if len(human) else math.nan
+    solve_us = _field(diag, "qp_solve_us")[solved]
+    metrics = {
+        "rms_stance_knee_deg": math.degrees(_rms(y[stance])),
+        "rms_tracking_deg": rms_tracking,
+        "torque_effort": float(np.sum(np.square(u_s)) * period_s / max(steps, 1)),
+        "clf_condition_met_fraction": (
+            float(np.mean(vdot[clf_ticks] <= bound[clf_ticks] + CLF_TOLERANCE))
+            if clf_ticks.any() else None),
+        "relaxation_max": float(_field(diag, "delta")[solved].max()) if solved.any() else 0.0,
+        "qp_solves": int(solved.sum() + _field(diag, "qp_failed").sum()),
+        "qp_failures": int(_field(diag, "qp_failed").sum()),
+        "qp_solve_us_median": float(np.median(solve_us)) if len(solve_us) else None,
+        "fallback_ticks": int(_field(diag, "fallback").sum()),
+        "torque_limit_violations": int(np.sum(np.abs(u_raw) > u_max[0] * (1 + 1e-6))
+                                       + np.sum(np.abs(u_s) > u_max * (1 + 1e-9))),
+        "stance_ticks": int(stance.sum()),
+        "clf_closed_loop_met_fraction": closed_loop_clf_fraction(diag, period_s),
+        **stance_recovery(diag[measured]),
+        **fault_metrics(diag, logs["t_ticks"], u_s, period_s),
+    }
+    estimated = logs["Jh_T_lambda"] + logs["F_used"]
+    true = logs["force_truth.joint_space_force"]
+    used = stance & (_field(diag, "estimate_available") > 0)
+    if used.any():
+        err = estimated[used] - true[used]
+        metrics["force_estimate_nrmse"] = _rms(err.ravel()) / _rms(true[used].ravel())
+    return metrics

@@ -1,0 +1,202 @@
+"""Running a scenario: initial pose, integrator, stop conditions, summary and logs."""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import math
+import time
+
+import numpy as np
+from pydrake.geometry import Meshcat
+from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
+from pydrake.systems.framework import EventStatus
+
+from drake_prosthesis.common.errors import UserError
+from drake_prosthesis.gait.gait_file import Gait
+from drake_prosthesis.plant.hybrid_plant import DOMAINS, PS, HumanProsthesisPlant
+from drake_prosthesis.plant.impact_map import impact_map
+from drake_prosthesis.sim.diagram import LOGGED_PORTS, BuiltDiagram, build_diagram
+from drake_prosthesis.sim.metrics import controller_metrics
+from drake_prosthesis.sim.scenarios import InitialPose, ScenarioConfig
+
+_POSE_JOINTS = {"torso_pitch_deg": "base_pitch", "left_hip_deg": "left_hip",
+                "left_knee_deg": "left_knee", "right_hip_deg": "right_hip",
+                "prosthesis_knee_deg": "prosthesis_knee"}
+
+
+@dc.dataclass
+class SimulationResult:
+    summary: dict
+    logs: dict[str, np.ndarray]
+    html: str | None = None
+
+    @property
+    def fell(self) -> bool:
+        return bool(self.summary["fell"])
+
+    @property
+    def failed(self) -> bool:
+        """The run ended on an error inside the simulation (not a fall)."""
+        return bool(self.summary.get("error"))
+
+
+def gait_initial_state(plant: HumanProsthesisPlant, gait: Gait
+                       ) -> tuple[np.ndarray, np.ndarray, int]:
+    """The start of ps on the gait's orbit: the impact map of the pns guard state."""
+    model = plant.model
+    pns = gait.domain("pns")
+    if not pns.guard_q:
+        raise UserError("the gait file has no fixed point (guard_q) to start from")
+    q, v = np.zeros(model.nq), np.zeros(model.nv)
+    names = model.joint_names()
+    for i, joint in enumerate(gait.joint_names):
+        if joint not in names:
+            raise UserError(f"gait joint '{joint}' is not in the model {model.urdf.name}")
+        q[model.q_index(joint)] = pns.guard_q[i]
+        v[model.v_index(joint)] = pns.guard_v[i]
+    model.set_state(q, v)
+    foot = model.point_position(plant.feet[PS])
+    q[model.q_index("base_x")] -= foot[0]
+    q[model.q_index("base_z")] -= foot[1]
+    model.set_state(q, v)
+    anchor = model.point_position(plant.feet[PS])
+    v_plus = impact_map(model, plant.constraints(PS, anchor), q, v).v_plus
+    return q, v_plus, PS
+
+
+def initial_state(plant: HumanProsthesisPlant, pose: InitialPose
+                  ) -> tuple[np.ndarray, np.ndarray, int]:
+    """q from the pose's joint angles, with the stance foot moved to the origin."""
+    model = plant.model
+    q = np.zeros(model.nq)
+    for field, joint in _POSE_JOINTS.items():
+        q[model.q_index(joint)] = math.radians(getattr(pose, field))
+    domain = DOMAINS.index(pose.domain)
+    v = np.zeros(model.nv)
+    model.set_state(q, v)
+    foot = model.point_position(plant.feet[domain])
+    q[model.q_index("base_x")] -= foot[0]
+    q[model.q_index("base_z")] -= foot[1]
+    return q, v, domain
+
+
+def simulate(config: ScenarioConfig, *, html: bool = False, progress: bool = False
+             ) -> SimulationResult:
+    """Runs ``config`` until its step count, its time limit, a fall or Ctrl-C."""
+    meshcat = Meshcat() if html else None
+    built = build_diagram(config, meshcat)
+    simulator = Simulator(built.diagram)
+    root = simulator.get_mutable_context()
+    plant = built.plant
+    plant_context = plant.GetMyMutableContextFromRoot(root)
+    if config.initial.from_gait:
+        q0, v0, domain = gait_initial_state(plant, built.gait)
+    else:
+        q0, v0, domain = initial_state(plant, config.initial)
+    plant.set_initial_state(plant_context, q0, v0, domain)
+
+    ResetIntegratorFromFlags(simulator, "runge_kutta3", config.integrator.max_step_s)
+    simulator.get_mutable_integrator().set_target_accuracy(config.integrator.accuracy)
+    root.SetAccuracy(config.integrator.accuracy)
+    stop = {"reason": "time limit"}
+
+    def monitor(context):
+        h = plant.hybrid(plant.GetMyContextFromRoot(context))
+        if h.fell:
+            stop["reason"] = "fell"
+            return EventStatus.ReachedTermination(plant, "fell")
+        if config.steps and h.steps >= config.steps:
+            stop["reason"] = "steps"
+            return EventStatus.ReachedTermination(plant, "steps completed")
+        return EventStatus.Succeeded()
+
+    simulator.set_monitor(monitor)
+    if built.visualizer is not None:
+        built.visualizer.StartRecording()
+    wall0 = time.perf_counter()
+    simulator.Initialize()
+    interrupted = _advance(simulator, config.max_sim_time_s, stop, progress)
+    wall = time.perf_counter() - wall0
+    html_text = None
+    if built.visualizer is not None:
+        built.visualizer.StopRecording()
+        built.visualizer.PublishRecording()
+        html_text = meshcat.StaticHtml()
+    logs = collect_logs(built, root)
+    summary = summarize(config, plant, plant_context, logs, wall, stop["reason"], interrupted)
+    summary["error"] = stop.get("error")
+    if config.push.active:
+        push = built.diagram.GetSubsystemByName("torso_push")
+        t0 = push.start_time(push.GetMyContextFromRoot(root))
+        summary["push_start_s"] = t0 if t0 >= 0 else None
+    if built.controller is not None:
+        ctrl = built.controller
+        summary.update(controller_metrics(
+            logs, summary["steps_completed"], ctrl.u_max, config.prosthesis.period_s,
+            built.gait.domain("ps").human_part().outputs))
+    return SimulationResult(summary, logs, html_text)
+
+
+def _advance(simulator: Simulator, t_end: float, stop: dict, progress: bool) -> bool:
+    """Advances in slices (for the progress bar); returns True on Ctrl-C.
+
+    An exception inside the simulation (a failing system) ends the run too:
+    ``stop`` gets reason "error" and the message, and the logs so far stay.
+    """
+    from tqdm import tqdm
+
+    bar = tqdm(total=round(t_end, 3), unit="sim s", disable=not progress, leave=False)
+    context = simulator.get_context()
+    try:
+        while context.get_time() < t_end and stop["reason"] == "time limit":
+            simulator.AdvanceTo(min(t_end, context.get_time() + 0.05))
+            bar.n = round(context.get_time(), 3)
+            bar.refresh()
+    except KeyboardInterrupt:
+        stop["reason"] = "interrupted"
+        return True
+    except Exception as e:  # noqa: BLE001 - any failure of a system ends the run cleanly
+        stop["reason"] = "error"
+        stop["error"] = (f"the simulation failed at t = {context.get_time():.4f} s: "
+                         f"{type(e).__name__}: {' '.join(str(e).split())}")
+    finally:
+        bar.close()
+    return False
+
+
+def collect_logs(built: BuiltDiagram, root) -> dict[str, np.ndarray]:
+    logs = {}
+    for name, logger in built.loggers.items():
+        log = logger.FindLog(root)
+        time_key = "t" if name in LOGGED_PORTS or name == "human_y" else "t_ticks"
+        logs.setdefault(time_key, log.sample_times().copy())
+        logs[name] = log.data().T.copy()
+    model = built.plant.model
+    logs["joint_names"] = np.array(model.joint_names())
+    return logs
+
+
+def summarize(config: ScenarioConfig, plant: HumanProsthesisPlant, plant_context,
+              logs: dict[str, np.ndarray], wall: float, reason: str, interrupted: bool) -> dict:
+    h = plant.hybrid(plant_context)
+    t = plant_context.get_time()
+    residual = logs["constraint_residual"]
+    return {
+        "scenario": config.name,
+        "controller": config.controller,
+        "steps_completed": int(h.steps),
+        "fell": bool(h.fell),
+        "fall_time_s": float(h.t_fall) if h.fell else None,
+        "fall_message": plant.fall_message(plant_context) or None,
+        "stop_reason": reason,
+        "interrupted": interrupted,
+        "sim_time_s": t,
+        "wall_time_s": wall,
+        "real_time_factor": t / wall if wall > 0 else math.inf,
+        "diagnostics": {
+            "constraint_residual_max": float(residual[:, 0].max()) if len(residual) else 0.0,
+            "constraint_velocity_residual_max":
+                float(residual[:, 1].max()) if len(residual) else 0.0,
+            "log_samples": int(len(logs["t"])),
+        },
+    }

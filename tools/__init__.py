@@ -1,0 +1,1 @@
+"""Developer tooling outside the library: headless-Chromium screenshots of replays and diagrams."""
