@@ -1,1 +1,2 @@
-"""Models from parameters: Winter's anthropometrics, the AMPRO3 prosthesis, URDF generation, model error."""
+"""Models from parameters: Winter's anthropometrics, the AMPRO3 prosthesis, URDF generation,
+model error."""
