@@ -88,3 +88,13 @@ def test_summary_keys_are_stable(runs):
                 "torque_limit_violations", "force_estimate_nrmse"):
         assert key in s
     assert not math.isnan(s["rms_tracking_deg"]["left_hip"])
+
+
+def test_measured_clf_decrease_tells_walking_from_falling(runs):
+    """The QP's own V̇ meets its CLF row by construction (the force-blind QP that
+    falls scores 1.0 on it); the measured tick-to-tick decrease of V does not:
+    ID-CLF-QP+F_f meets the rate on most QP ticks (0.69), the force-blind
+    ID-CLF-QP almost never (0.008)."""
+    ff, blind = runs["id-clf-qp-ff"].summary, runs["id-clf-qp"].summary
+    assert ff["clf_closed_loop_met_fraction"] >= 0.5
+    assert blind["clf_closed_loop_met_fraction"] <= 0.1
