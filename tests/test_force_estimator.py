@@ -86,4 +86,4 @@ def test_estimator_with_exact_model_recovers_interaction_force(full_sim, sub_sim
     nrmse = np.sqrt(np.mean(errors**2)) / rms_true
     assert rms_true > 100.0  # a real force, of the order of body weight
     print(f"estimator nrmse {nrmse:.2e} (true rms {rms_true:.1f})")
-    assert nrmse < 5e-3, nrmse
+    assert nrmse < 1e-4, nrmse  # achieves 3.1e-5; H without Coriolis gives 0.014

@@ -1,0 +1,318 @@
+"""The prosthesis controller's tick, the swing laws and the F_f oracle as units.
+
+One tick of ``ProsthesisController`` at a fixed input (no simulation): the
+torque each law commands, what it passes the estimator, its diagnostics, its
+fault responses; the swing laws against the dynamics; the exact-F_f oracle
+against a KKT solve of eq. 1-3 under its torque.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+
+from conftest import random_state
+from drake_prosthesis.common.errors import UserError
+from drake_prosthesis.control.human_controller import HumanControlConfig, HumanController
+from drake_prosthesis.control.id_clf_qp import IDCLFQP, QPWeights
+from drake_prosthesis.control.interaction_force_oracle import InteractionForceOracle
+from drake_prosthesis.control.joint_laws import (
+    pd_torque,
+    swing_feedback_linearization,
+    swing_outputs,
+)
+from drake_prosthesis.control.prosthesis_controller import (
+    Diagnostics,
+    ProsthesisControlConfig,
+    ProsthesisController,
+)
+from drake_prosthesis.control.res_clf import RESCLF
+from drake_prosthesis.gait.bezier import bezier
+from drake_prosthesis.gait.gait_file import load_gait
+from drake_prosthesis.gait.outputs import output_terms
+from drake_prosthesis.hardware.faults import Fault, FaultConfig, InjectedSoftwareFault
+from drake_prosthesis.plant.dynamics import solve_constrained
+from drake_prosthesis.plant.hybrid_plant import PNS, PS, HumanProsthesisPlant
+from drake_prosthesis.plant.subsystem import ProsthesisSubsystem
+
+U_MAX = 120.0
+GAIT = load_gait()
+
+
+def _stance_state(model):
+    """A ps state of the gait: knee near its desired value, moving."""
+    q, v = np.zeros(model.nq), np.zeros(model.nv)
+    q[model.q_index("base_pitch")] = 0.1
+    q[model.q_index("prosthesis_knee")] = 0.15
+    v[model.v_index("base_pitch")] = -1.2
+    v[model.v_index("prosthesis_knee")] = 0.4
+    return q, v
+
+
+class Tick:
+    """A controller and its context with fixed inputs; ``run`` does one tick."""
+
+    def __init__(self, model, faults: FaultConfig | None = None, **config):
+        self.config = dc.replace(ProsthesisControlConfig(), **config)
+        self.ctrl = ProsthesisController(ProsthesisSubsystem(model), GAIT, np.array([U_MAX]),
+                                         self.config, faults)
+        self.model = model
+        self.simulator = Simulator(self.ctrl)
+        self.context = self.simulator.get_mutable_context()
+        self.F_hat = np.array([3.0, -200.0, 4.0, 1.0])
+        self.F_f = np.array([20.0, -300.0, 5.0])
+        self.set(*_stance_state(model), PS)
+
+    def set(self, q, v, domain: int, phase=(0.4, 2.0)) -> None:
+        c, port = self.context, self.ctrl.GetInputPort
+        port("x_bar").FixValue(c, np.concatenate([q, v]))
+        port("domain").FixValue(c, [float(domain)])
+        port("swing_phase").FixValue(c, np.array(phase, float))
+        port("F_hat").FixValue(c, self.F_hat)
+        port("F_f").FixValue(c, self.F_f)
+
+    def run(self, t: float = 0.0) -> dict:
+        """The controller's periodic tick at ``t`` (a multiple of its period)."""
+        self.simulator.AdvanceTo(t)
+        self.simulator.AdvancePendingEvents()
+        assert self.context.get_time() == pytest.approx(t)
+        out = {name: self.ctrl.GetOutputPort(name).Eval(self.context).copy()
+               for name in ("u_s", "Jh_T_lambda", "F_used")}
+        out["d"] = Diagnostics(self.ctrl.GetOutputPort("diagnostics").Eval(self.context).copy())
+        return out
+
+
+def _stance_outputs(model, q, v):
+    g = GAIT.domain("ps").prosthesis_part()
+    return output_terms(model, q, v, g.outputs, g.curves, g.stance_foot, g.theta_plus,
+                        g.theta_minus)
+
+
+@pytest.mark.parametrize("law, force", [("id-clf-qp-ff", "exact"), ("id-clf-qp", "none"),
+                                        ("id-clf-qp-fest", "estimate")])
+def test_stance_tick_commands_the_qps_torque_and_passes_its_contact_term(sub_sim, law, force):
+    tick = Tick(sub_sim, stance=law)
+    q, v = _stance_state(sub_sim)
+    if law == "id-clf-qp-fest":
+        tick.run()            # the first ps tick has no estimate (PD); the second has
+    r = tick.run(1e-3)
+    sub = ProsthesisSubsystem(sub_sim)
+    F = {"exact": sub.interaction_jacobian(q, v).T @ tick.F_f, "estimate": tick.F_hat,
+         "none": np.zeros(sub_sim.nv)}[force]
+    c = tick.config
+    qp = IDCLFQP(sub, tick.ctrl.clf, np.array([U_MAX]),
+                 QPWeights(c.qp_sigma, c.qp_rho, c.qp_max_iter)).solve(
+        q, v, GAIT.domain("ps").prosthesis_part(), F)
+    d = r["d"]
+    assert qp.success and d.qp_solved == 1.0 and d.qp_failed == 0.0 and d.fallback == 0.0
+    assert r["u_s"] == pytest.approx(np.clip(qp.u, -U_MAX, U_MAX), abs=1e-6)
+    assert r["Jh_T_lambda"] == pytest.approx(qp.J_h.T @ qp.lam, rel=1e-6, abs=1e-4)
+    assert r["F_used"] == pytest.approx(F, abs=1e-9)
+    assert (d.V, d.bound, d.domain, d.estimate_available) == pytest.approx(
+        (qp.V, qp.bound, PS, 1.0))
+    assert d.Vdot == pytest.approx(qp.Vdot, rel=1e-4, abs=1e-3)
+    out = _stance_outputs(sub_sim, q, v)
+    assert (d.tau, d.y, d.y_dot, d.y_desired) == pytest.approx(
+        (out.tau, out.y[0], out.y_dot[0], out.y_desired[0]))
+    assert d.u == pytest.approx(r["u_s"][0]) and d.qp_solve_us > 0
+    # The estimator gets J̄_hᵀλ̄_h with λ̄_h the stance foot's multiplier.
+    assert np.abs(r["Jh_T_lambda"]).max() > 10.0
+
+
+def _pd(model, q, v, kp, kd):
+    out = _stance_outputs(model, q, v)
+    return np.clip(-kp * out.y - kd * out.y_dot, -U_MAX, U_MAX), out
+
+
+def test_first_estimated_force_tick_of_a_stance_is_pd(sub_sim):
+    tick = Tick(sub_sim, stance="id-clf-qp-fest")
+    q, v = _stance_state(sub_sim)
+    tick.set(q, v, PNS)
+    tick.run()
+    tick.set(q, v, PS)
+    r = tick.run(1e-3)                      # a domain switch since the last tick
+    u, out = _pd(sub_sim, q, v, tick.config.pd_kp, tick.config.pd_kd)
+    assert r["u_s"] == pytest.approx(u)
+    assert r["d"].fallback == 1.0 and r["d"].estimate_available == 0.0
+    assert r["d"].qp_solved == 0.0 and r["d"].y == pytest.approx(out.y[0])
+    assert r["Jh_T_lambda"] == pytest.approx(np.zeros(sub_sim.nv))
+    assert tick.run(2e-3)["d"].estimate_available == 1.0
+
+
+def test_pd_stance_and_clipping(sub_sim):
+    tick = Tick(sub_sim, stance="pd", pd_kp=300.0, pd_kd=10.0)
+    q, v = _stance_state(sub_sim)
+    r = tick.run()
+    u, _ = _pd(sub_sim, q, v, 300.0, 10.0)
+    assert r["u_s"] == pytest.approx(u) and abs(u[0]) < U_MAX
+    assert r["F_used"] == pytest.approx(np.zeros(sub_sim.nv))
+    stiff = Tick(sub_sim, stance="pd", pd_kp=3e5, pd_kd=1e4).run()
+    raw = -3e5 * _stance_outputs(sub_sim, q, v).y[0] - 1e4 * _stance_outputs(sub_sim, q, v).y_dot[0]
+    assert abs(raw) > U_MAX
+    assert stiff["u_s"][0] == pytest.approx(np.sign(raw) * U_MAX)
+    assert stiff["d"].u_raw == pytest.approx(raw) and stiff["d"].u == stiff["u_s"][0]
+
+
+def test_failed_qp_tick_is_pd_and_counted(sub_sim):
+    tick = Tick(sub_sim, stance="id-clf-qp-ff", qp_max_iter=1)
+    q, v = _stance_state(sub_sim)
+    r = tick.run()
+    u, _ = _pd(sub_sim, q, v, tick.config.pd_kp, tick.config.pd_kd)
+    assert r["d"].qp_failed == 1.0 and r["d"].fallback == 1.0 and r["d"].qp_solved == 0.0
+    assert r["u_s"] == pytest.approx(u)
+    assert r["Jh_T_lambda"] == pytest.approx(np.zeros(sub_sim.nv))
+
+
+def _swing_state(model):
+    q, v = _stance_state(model)
+    q[model.q_index("prosthesis_knee")] = 0.9
+    v[model.v_index("prosthesis_knee")] = -2.0
+    return q, v
+
+
+@pytest.mark.parametrize("swing_force", ["exact", "estimate", "none"])
+def test_swing_feedback_linearization_gives_the_commanded_knee_acceleration(sub_sim,
+                                                                            swing_force):
+    """Through D̄ q̈̄ + H̄ = B̄ u + F (Drake's D, H), the knee's q̈ is ÿ_d − K_p y − K_d ẏ."""
+    tick = Tick(sub_sim, swing_force=swing_force, swing_kp=400.0, swing_kd=40.0)
+    q, v = _swing_state(sub_sim)
+    tau, tau_dot = 0.35, 2.5
+    tick.set(q, v, PNS, (tau, tau_dot))
+    r = tick.run()
+    g = GAIT.domain("pns").prosthesis_part()
+    knee = sub_sim.v_index("prosthesis_knee")
+    y, y_dot, ydd = swing_outputs(q[[knee]], v[[knee]], g.curves, tau, tau_dot)
+    assert y[0] == pytest.approx(q[knee] - bezier(g.alpha, tau)[0])
+    F = {"exact": ProsthesisSubsystem(sub_sim).interaction_jacobian(q, v).T @ tick.F_f,
+         "estimate": tick.F_hat, "none": np.zeros(sub_sim.nv)}[swing_force]
+    plant, ctx = sub_sim.plant, sub_sim.plant.CreateDefaultContext()
+    plant.SetPositions(ctx, q)
+    plant.SetVelocities(ctx, v)
+    H = plant.CalcBiasTerm(ctx) - plant.CalcGravityGeneralizedForces(ctx)
+    qdd = np.linalg.solve(plant.CalcMassMatrix(ctx), sub_sim.B @ r["u_s"] + F - H)
+    assert abs(r["u_s"][0]) < U_MAX
+    assert qdd[knee] == pytest.approx(ydd[0] - 400.0 * y[0] - 40.0 * y_dot[0], rel=1e-8)
+    assert r["F_used"] == pytest.approx(F)
+    d = r["d"]
+    assert (d.domain, d.tau, d.y, d.y_dot) == pytest.approx((PNS, tau, y[0], y_dot[0]))
+    assert d.y_desired == pytest.approx(bezier(g.alpha, tau)[0])
+
+
+def test_swing_pd_law(sub_sim):
+    tick = Tick(sub_sim, swing="pd", swing_pd_kp=150.0, swing_pd_kd=6.0)
+    q, v = _swing_state(sub_sim)
+    tick.set(q, v, PNS, (0.35, 2.5))
+    g = GAIT.domain("pns").prosthesis_part()
+    knee = sub_sim.v_index("prosthesis_knee")
+    y, y_dot, _ = swing_outputs(q[[knee]], v[[knee]], g.curves, 0.35, 2.5)
+    assert tick.run()["u_s"] == pytest.approx(np.clip(-150.0 * y - 6.0 * y_dot, -U_MAX, U_MAX))
+    assert pd_torque(np.array([0.1]), np.array([-1.0]), 10.0, 2.0) == pytest.approx([1.0])
+
+
+def test_nan_measurement_holds_the_torque_then_zeroes_it(sub_sim):
+    T = 1e-3
+    tick = Tick(sub_sim, stance="pd", rate_hz=1 / T, fault_hold_s=2.5 * T)
+    held = tick.run()["u_s"]
+    assert abs(held[0]) > 1.0
+    q, v = _stance_state(sub_sim)
+    q_bad = q.copy()
+    q_bad[sub_sim.q_index("prosthesis_knee")] = np.nan
+    tick.set(q_bad, v, PS)
+    flags = []
+    for k in range(1, 5):
+        r = tick.run(k * T)
+        d = r["d"]
+        flags.append((d.sensor_invalid, d.torque_held, d.torque_zeroed))
+        expected = held if k <= 2 else np.zeros(1)
+        assert r["u_s"] == pytest.approx(expected), k
+        assert np.isnan(d.y) and np.isnan(d.tau) and d.u == pytest.approx(r["u_s"][0])
+    assert flags == [(1, 1, 0), (1, 1, 0), (1, 0, 1), (1, 0, 1)]
+    tick.set(q, v, PS)                       # the sensors recover
+    r = tick.run(5 * T)
+    assert r["u_s"] == pytest.approx(held) and r["d"].sensor_invalid == 0.0
+    tick.set(q_bad, v, PS)                   # a new fault holds again
+    assert tick.run(6 * T)["d"].torque_held == 1.0
+
+
+def test_missed_tick_holds_every_output(sub_sim):
+    T = 1e-3
+    faults = FaultConfig([Fault("missed-tick", start_s=T, duration_s=0.0)])
+    tick = Tick(sub_sim, faults, stance="id-clf-qp-ff", rate_hz=1 / T)
+    first = tick.run(0.0)
+    q, v = _swing_state(sub_sim)
+    tick.set(q, v, PS)                       # a new measurement the missed tick ignores
+    missed = tick.run(T)
+    for port in ("u_s", "Jh_T_lambda", "F_used"):
+        assert missed[port] == pytest.approx(first[port])
+    d = missed["d"]
+    assert d.missed_tick == 1.0 and d.qp_solved == 0.0 and d.qp_solve_us == 0.0
+    assert d.V == pytest.approx(first["d"].V)
+    after = tick.run(2 * T)
+    assert after["d"].missed_tick == 0.0 and after["u_s"][0] != pytest.approx(first["u_s"][0])
+
+
+def test_software_fault_raises(sub_sim):
+    tick = Tick(sub_sim, FaultConfig([Fault("software-exception", start_s=0.0)]))
+    with pytest.raises(InjectedSoftwareFault):
+        tick.run(0.0)
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("stance", "lqr", "unknown prosthesis.stance 'lqr'"),
+    ("swing", "fl", "unknown prosthesis.swing 'fl'"),
+    ("swing_force", "guess", "unknown prosthesis.swing_force 'guess'"), ("rate_hz", 0.0, "rate_hz"),
+    ("epsilon", 1.0, "epsilon must lie in (0, 1)"), ("estimator_n", 0, "estimator_n"),
+    ("clf_q_diag", [1.0, 0.0], "clf_q_diag"), ("clf_q_diag", [1.0], "clf_q_diag"),
+    ("fault_hold_s", -1.0, "fault_hold_s"), ("fault_hold_s", float("inf"), "fault_hold_s")])
+def test_bad_controller_config_is_a_user_error(field, value, message):
+    config = dc.replace(ProsthesisControlConfig(), **{field: value})
+    with pytest.raises(UserError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        config.validate("prosthesis.")
+    ProsthesisControlConfig().validate("prosthesis.")
+    assert ProsthesisControlConfig(rate_hz=200.0).period_s == pytest.approx(5e-3)
+
+
+# --- the F_f oracle of ID-CLF-QP+F_f, and the human -----------------------------------
+@pytest.mark.parametrize("domain", [PS, PNS])
+@pytest.mark.parametrize("seed", range(2))
+def test_oracle_force_is_eq3_under_the_full_order_feedback_linearizing_torque(full_sim,
+                                                                             domain, seed):
+    """Under the oracle's u every output has ÿ = ν (human: −K_p y − K_d ẏ, prosthesis:
+    ν_pd) in a KKT solve of eq. 1-3, and its F_f is that solve's interface multiplier."""
+    plant = HumanProsthesisPlant(full_sim)
+    human = HumanController(plant, GAIT, HumanControlConfig(kp=400.0, kd=40.0))
+    clf = RESCLF(1, 0.05)
+    oracle = InteractionForceOracle(plant, GAIT, human, clf)
+    q, v = random_state(full_sim, seed)
+    u, F_f = oracle.feedback_linearizing_torque(q, v, domain)
+    full_sim.set_state(q, v)
+    anchor = full_sim.point_position(plant.feet[domain])
+    sol = solve_constrained(full_sim, plant.constraints(domain, anchor), q, v, u)
+    g = GAIT.domain(("ps", "pns")[domain])
+    out = output_terms(full_sim, q, v, g.outputs, g.curves, g.stance_foot, g.theta_plus,
+                       g.theta_minus)
+    ydd = out.J @ sol.vdot + out.Jdot_v
+    for i, joint in enumerate(g.outputs):
+        if joint.startswith("prosthesis_"):
+            nu = clf.nu_pd(out.y[[i]], out.y_dot[[i]])[0]
+        else:
+            nu = -400.0 * out.y[i] - 40.0 * out.y_dot[i]
+        assert ydd[i] == pytest.approx(nu, rel=1e-6, abs=1e-6), joint
+    assert F_f == pytest.approx(sol.multiplier("F_f"), rel=1e-6, abs=1e-6)
+    context = oracle.CreateDefaultContext()
+    oracle.GetInputPort("x").FixValue(context, np.concatenate([q, v]))
+    oracle.GetInputPort("domain").FixValue(context, [float(domain)])
+    assert oracle.GetOutputPort("F_f").Eval(context) == pytest.approx(F_f)
+
+
+def test_swing_feedback_linearization_function_solves_the_joint_rows(sub_sim):
+    q, v = random_state(sub_sim, 4, interface_rigid=False)
+    knee = sub_sim.v_index("prosthesis_knee")
+    F = np.array([1.0, 2.0, 3.0, 4.0])
+    u = swing_feedback_linearization(sub_sim, q, v, [knee], np.array([7.0]), F)
+    sub_sim.set_state(q, v)
+    qdd = np.linalg.solve(sub_sim.mass_matrix(), sub_sim.B @ u + F - sub_sim.bias())
+    assert qdd[knee] == pytest.approx(7.0)
