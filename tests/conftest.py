@@ -2,12 +2,20 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
 from drake_prosthesis.models.generation import model_path
 from drake_prosthesis.models.params import ModelParams
 from drake_prosthesis.plant.planar_model import PlanarModel
+
+
+def in_ci() -> bool:
+    """Under CI (``CI=true``, as ``.ci/run`` runs): a test that needs a system tool
+    (Chromium, Graphviz) must run there, never skip."""
+    return os.environ.get("CI", "").strip().lower() in ("1", "true", "yes")
 
 
 def load(model: str, config: str) -> PlanarModel:

@@ -20,6 +20,7 @@ import pytest
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Adder, ConstantVectorSource, Gain
 
+from conftest import in_ci
 from drake_prosthesis.cli import main
 from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.sim.diagram import build_diagram
@@ -34,7 +35,8 @@ from drake_prosthesis.viz.block_diagram import (
 
 DIAGRAMS = Path(__file__).resolve().parent.parent / "diagrams"
 REGENERATE = "run `drake-prosthesis diagram --all` and commit diagrams/"
-needs_dot = pytest.mark.skipif(shutil.which("dot") is None, reason="Graphviz `dot` not installed")
+needs_dot = pytest.mark.skipif(shutil.which("dot") is None and not in_ci(),
+                               reason="Graphviz `dot` not installed")
 
 
 def _nested_diagram():
@@ -135,7 +137,7 @@ def test_each_sub_diagram_gets_its_own_dot(tmp_path):
     assert "s_gain:y0->s_adder:u0" in sub_edges
     written = write_block_diagram(top, tmp_path, "demo")
     assert (tmp_path / "demo.controller.dot").read_text() == files["demo.controller.dot"]
-    if shutil.which("dot"):
+    if shutil.which("dot") or in_ci():
         assert tmp_path / "demo.controller.svg" in written
 
 

@@ -5,7 +5,7 @@ passive --html`` writes, in Debian's Chromium driven over the DevTools
 protocol (``tools.screenshots``), and check that it loads
 without script errors, that the walker, ground, contact marker and F_f arrow
 are on screen, and that the overlay animates with the bodies. They skip only
-when no Chromium is installed.
+when no Chromium is installed, and never under CI (``CI=true``: there they fail).
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 from pydrake.geometry import Meshcat
 
+from conftest import in_ci
 from drake_prosthesis.cli import main
 from drake_prosthesis.plant.hybrid_plant import PNS, PS
 from drake_prosthesis.plant.planar_model import PlanarModel
@@ -31,7 +32,7 @@ from tools.screenshots import (
 )
 
 needs_chromium = pytest.mark.skipif(
-    find_chromium() is None,
+    find_chromium() is None and not in_ci(),
     reason="no Chromium: install Debian's `chromium` (apt-get install chromium) to test replays")
 
 #: Left leg ahead, right (prosthesis) leg behind: the two feet are far apart.
