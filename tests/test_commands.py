@@ -42,7 +42,7 @@ def test_robustness_runs_the_cases_and_writes_the_table(tmp_path, capsys):
     data = json.loads((tmp_path / "robustness.json").read_text())
     assert data["scenario"] == "paper-hardware" and data["steps"] == 1
     assert list(data["runs"]) == cases.split(",")
-    for case, row in data["runs"].items():
+    for row in data["runs"].values():
         assert set(row) == {"pd", "id-clf-qp-fest"}
         for controller, summary in row.items():
             assert summary["controller"] == controller

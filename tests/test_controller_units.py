@@ -316,3 +316,252 @@ def test_swing_feedback_linearization_function_solves_the_joint_rows(sub_sim):
     sub_sim.set_state(q, v)
     qdd = np.linalg.solve(sub_sim.mass_matrix(), sub_sim.B @ u + F - sub_sim.bias())
     assert qdd[knee] == pytest.approx(7.0)
+
+
+# --- what the first mutation run left alive (docs/mutation.md) ------------------------
+def test_a_fresh_estimated_force_controller_starts_its_first_stance_on_pd(sub_sim):
+    r = Tick(sub_sim, stance="id-clf-qp-fest").run()
+    assert r["d"].fallback == 1.0 and r["d"].estimate_available == 0.0
+    assert r["Jh_T_lambda"] == pytest.approx(np.zeros(sub_sim.nv))
+
+
+def test_a_fault_inside_a_stance_keeps_the_estimate_after_it(sub_sim):
+    """The domain before a NaN reading is kept: the first good tick after it, in the
+    same stance, uses the estimate (it is not a new stance)."""
+    T = 1e-3
+    tick = Tick(sub_sim, stance="id-clf-qp-fest", rate_hz=1 / T)
+    q, v = _stance_state(sub_sim)
+    tick.run(0.0)
+    assert tick.run(T)["d"].estimate_available == 1.0
+    bad = q.copy()
+    bad[0] = np.nan
+    tick.set(bad, v, PS)
+    d = tick.run(2 * T)["d"]
+    assert d.sensor_invalid == 1.0 and d.domain == PS
+    tick.set(q, v, PS)
+    r = tick.run(3 * T)
+    assert r["d"].estimate_available == 1.0 and r["d"].fallback == 0.0
+    assert r["F_used"] == pytest.approx(tick.F_hat)
+
+
+def test_fault_hold_ends_exactly_at_fault_hold_s(sub_sim):
+    T = 1e-3
+    tick = Tick(sub_sim, stance="pd", rate_hz=1 / T, fault_hold_s=2 * T)
+    tick.run(0.0)
+    q, v = _stance_state(sub_sim)
+    q[0] = np.nan
+    tick.set(q, v, PS)
+    held = [tick.run(k * T)["d"].torque_held for k in (1, 2, 3)]
+    assert held == [1.0, 1.0, 0.0]
+
+
+def test_torque_is_clipped_at_both_limits(sub_sim):
+    q, v = _stance_state(sub_sim)
+    out = _stance_outputs(sub_sim, q, v)
+    for sign in (1.0, -1.0):
+        kp = sign * 1e5 / out.y[0]           # −K_p y = −sign · 1e5
+        r = Tick(sub_sim, stance="pd", pd_kp=kp, pd_kd=0.0).run()
+        assert r["u_s"][0] == pytest.approx(-sign * U_MAX)
+        assert r["d"].u_raw == pytest.approx(-sign * 1e5)
+
+
+def test_a_non_finite_command_becomes_zero_torque_and_is_flagged(sub_sim):
+    """Swing feedback linearization with a NaN estimate: the tick commands 0, flagged."""
+    tick = Tick(sub_sim, swing_force="estimate")
+    tick.F_hat = np.full(sub_sim.nv, np.nan)
+    q, v = _swing_state(sub_sim)
+    tick.set(q, v, PNS)
+    r = tick.run()
+    assert r["u_s"] == pytest.approx(np.zeros(1)) and r["d"].fallback == 1.0
+    assert np.isnan(r["d"].u_raw)
+
+
+def test_a_qp_that_cannot_be_posed_falls_back_to_pd_and_keeps_its_force(sub_sim):
+    tick = Tick(sub_sim, stance="id-clf-qp-fest")
+    tick.run(0.0)
+    tick.F_hat = np.full(sub_sim.nv, np.nan)
+    q, v = _stance_state(sub_sim)
+    tick.set(q, v, PS)
+    r = tick.run(1e-3)
+    d = r["d"]
+    assert d.qp_failed == 1.0 and d.fallback == 1.0 and d.qp_status == -100
+    assert r["u_s"] == pytest.approx(_pd(sub_sim, q, v, tick.config.pd_kp, tick.config.pd_kd)[0])
+    assert np.all(np.isnan(r["F_used"]))      # the force the law was given, logged
+
+
+def test_failed_qp_tick_logs_the_force_it_was_given(sub_sim):
+    tick = Tick(sub_sim, stance="id-clf-qp-ff", qp_max_iter=1)
+    q, v = _stance_state(sub_sim)
+    r = tick.run()
+    F = ProsthesisSubsystem(sub_sim).interaction_jacobian(q, v).T @ tick.F_f
+    assert r["d"].qp_failed == 1.0 and r["F_used"] == pytest.approx(F)
+    assert 1.0 < r["d"].qp_solve_us < 1e6
+
+
+def test_controller_outputs_are_held_state_not_feedthrough(sub_sim):
+    """A ZOH: no output depends on this instant's inputs (no algebraic loop through
+    the estimator)."""
+    ctrl = Tick(sub_sim).ctrl
+    assert not ctrl.HasAnyDirectFeedthrough()
+
+
+def test_controller_builds_its_clf_from_the_configured_weights(sub_sim):
+    ctrl = Tick(sub_sim, clf_q_diag=[4.0, 0.5], epsilon=0.2).ctrl
+    assert ctrl.clf.P == pytest.approx(_care_by_hand(4.0, 0.5), rel=1e-9)
+    assert ctrl.clf.epsilon == 0.2
+
+
+def _care_by_hand(q1: float, q2: float) -> np.ndarray:
+    p12, p22 = np.sqrt(q1), np.sqrt(q2 + 2 * np.sqrt(q1))
+    return np.array([[p12 * p22, p12], [p12, p22]])
+
+
+def test_software_fault_names_its_time(sub_sim):
+    tick = Tick(sub_sim, FaultConfig([Fault("software-exception", start_s=0.002)]))
+    tick.run(0.0)
+    with pytest.raises(InjectedSoftwareFault, match=r"injected software fault at t = 0\.002 s"):
+        tick.run(0.002)
+
+
+def test_controller_config_errors_name_the_field_and_the_valid_values():
+    with pytest.raises(UserError, match=r"^unknown prosthesis\.stance 'lqr' \(valid: pd, "
+                                        r"id-clf-qp, id-clf-qp-ff, id-clf-qp-fest\)$"):
+        ProsthesisControlConfig(stance="lqr").validate("prosthesis.")
+    with pytest.raises(UserError, match=r"prosthesis\.rate_hz"):
+        ProsthesisControlConfig(rate_hz=0.0).validate("prosthesis.")
+    with pytest.raises(UserError, match="epsilon"):
+        ProsthesisControlConfig(epsilon=0.0).validate("prosthesis.")
+    ProsthesisControlConfig(fault_hold_s=0.0).validate("prosthesis.")   # 0 is allowed
+
+
+# --- swing outputs, RES-CLF, estimator and human controller as systems -----------------
+def test_swing_outputs_against_a_hand_derivative():
+    """ẏ = q̇ − y_d'(τ) τ̇ and ÿ_d = y_d''(τ) τ̇², y_d' and y_d'' by finite differences."""
+    g = GAIT.domain("pns").prosthesis_part()
+    tau, tau_dot, h = 0.37, 2.3, 1e-4
+    q, v = np.array([0.8]), np.array([-1.5])
+    y, y_dot, ydd = swing_outputs(q, v, g.curves, tau, tau_dot)
+
+    def yd(s):
+        return bezier(g.alpha, s)[0]
+    d1 = (yd(tau + h) - yd(tau - h)) / (2 * h)
+    d2 = (yd(tau + h) - 2 * yd(tau) + yd(tau - h)) / h**2
+    assert y[0] == pytest.approx(q[0] - yd(tau))
+    assert y_dot[0] == pytest.approx(v[0] - d1 * tau_dot, rel=1e-7)
+    assert ydd[0] == pytest.approx(d2 * tau_dot**2, rel=1e-5)
+
+
+@pytest.mark.parametrize("eps", [0.0, 1.0, 1.5, -0.1])
+def test_res_clf_refuses_epsilon_outside_0_1(eps):
+    with pytest.raises(ValueError, match=r"epsilon must lie in \(0, 1\)"):
+        RESCLF(1, eps)
+
+
+def test_res_clf_terms_are_v_lfv_lgv():
+    clf = RESCLF(1, 0.1, np.diag([2, 3]))
+    xi = np.array([0.3, -1.2])
+    V, LfV, LgV = clf.terms(xi)
+    P = clf.P_eps
+    F, G = np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1.0]])
+    assert V == pytest.approx(xi @ P @ xi)
+    assert LfV == pytest.approx(xi @ (F.T @ P + P @ F) @ xi)
+    assert LgV == pytest.approx(2 * xi @ P @ G)
+    assert clf.Q.dtype == float
+
+
+class _Estimator:
+    """A ForceEstimator with fixed inputs, ticked one period at a time."""
+
+    def __init__(self, model, n: int, period: float = 1e-3):
+        from drake_prosthesis.estimation.force_estimator import ForceEstimator
+        self.est = ForceEstimator(model, period, n)
+        self.simulator = Simulator(self.est)
+        self.context = self.simulator.get_mutable_context()
+        self.period, self.model = period, model
+        for port, value in (("u_s", [5.0]), ("Jh_T_lambda", np.zeros(model.nv))):
+            self.est.GetInputPort(port).FixValue(self.context, np.asarray(value, float))
+
+    def tick(self, k: int, q, v, domain: int) -> np.ndarray:
+        """F_hat after the tick at k · period, whose sample is x̄ = (q, v)."""
+        self.est.GetInputPort("x_bar").FixValue(self.context, np.concatenate([q, v]))
+        self.est.GetInputPort("domain").FixValue(self.context, [float(domain)])
+        self.simulator.AdvanceTo(k * self.period)
+        self.simulator.AdvancePendingEvents()
+        return self.est.GetOutputPort("F_hat").Eval(self.context).copy()
+
+
+def test_estimator_is_zero_without_history_and_clears_it_at_a_domain_switch(sub_sim):
+    e = _Estimator(sub_sim, n=3)
+    q, v = _stance_state(sub_sim)
+    assert e.tick(0, q, v, PS) == pytest.approx(np.zeros(sub_sim.nv))   # nothing yet
+    first = e.tick(1, q, v + 0.01, PS)
+    assert np.abs(first).max() > 1.0
+    assert e.tick(2, q, v + 0.02, PNS) == pytest.approx(np.zeros(sub_sim.nv))  # impact
+    after = e.tick(3, q, v + 0.03, PNS)
+    fresh = _Estimator(sub_sim, n=3)                # only the new domain's residual
+    fresh.tick(0, q, v + 0.02, PNS)
+    assert after == pytest.approx(fresh.tick(1, q, v + 0.03, PNS), rel=1e-9)
+
+
+def test_estimator_skips_a_nan_sample_and_differences_across_the_gap(sub_sim):
+    e = _Estimator(sub_sim, n=1)
+    q, v = _stance_state(sub_sim)
+    e.tick(0, q, v, PS)
+    gap = e.tick(1, q * np.nan, v, PS)
+    assert gap == pytest.approx(np.zeros(sub_sim.nv))    # held, no new residual
+    over_two = e.tick(2, q, v + 0.02, PS)                 # (v₂ − v₀) / 2T
+    e2 = _Estimator(sub_sim, n=1)
+    e2.tick(0, q, v, PS)
+    over_one = e2.tick(1, q, v + 0.01, PS)                # (v₁ − v₀) / T: the same q̈
+    assert over_two == pytest.approx(over_one, rel=1e-9)
+
+
+def test_estimator_refuses_n_below_1(sub_sim):
+    from drake_prosthesis.estimation.force_estimator import ForceEstimator
+    with pytest.raises(ValueError, match="n_average must be >= 1"):
+        ForceEstimator(sub_sim, 1e-3, 0)
+
+
+@pytest.mark.parametrize("rate", [1000.0, 0.0])
+def test_human_controller_system_outputs_its_torque_held_or_continuous(full_sim, rate):
+    """Held (rate > 0): u_r is the law at the last tick, on the ticks of 1/rate from 0;
+    continuous (rate 0): the law at this instant's inputs."""
+    plant = HumanProsthesisPlant(full_sim)
+    human = HumanController(plant, GAIT, HumanControlConfig(rate_hz=rate))
+    simulator = Simulator(human)
+    context = simulator.get_mutable_context()
+    q, v = random_state(full_sim, 1)
+    u_s = np.array([12.0])
+
+    def fix(q, v, domain):
+        human.GetInputPort("x").FixValue(context, np.concatenate([q, v]))
+        human.GetInputPort("u_s").FixValue(context, u_s)
+        human.GetInputPort("domain").FixValue(context, [float(domain)])
+
+    fix(q, v, PNS)
+    simulator.Initialize()
+    u, y = human.torque(q, v, u_s, PNS)
+    assert human.GetOutputPort("u_r").Eval(context) == pytest.approx(u)
+    assert human.GetOutputPort("y").Eval(context) == pytest.approx(y)
+    q2 = q.copy()
+    q2[full_sim.q_index("left_knee")] += 0.2
+    fix(q2, v, PS)
+    u2, _ = human.torque(q2, v, u_s, PS)
+    now = human.GetOutputPort("u_r").Eval(context)
+    assert now == pytest.approx(u if rate else u2)
+    assert human.HasAnyDirectFeedthrough() == (rate == 0)
+    if rate:
+        simulator.AdvanceTo(0.5 / rate)                  # the tick at t = 0 saw q2
+        assert human.GetOutputPort("u_r").Eval(context) == pytest.approx(u2)
+        fix(q, v, PNS)
+        simulator.AdvanceTo(0.9 / rate)                  # held until the tick at 1/rate
+        assert human.GetOutputPort("u_r").Eval(context) == pytest.approx(u2)
+        simulator.AdvanceTo(1.0 / rate)
+        simulator.AdvancePendingEvents()
+        assert human.GetOutputPort("u_r").Eval(context) == pytest.approx(u)
+
+
+def test_human_rate_must_not_be_negative():
+    with pytest.raises(UserError, match=r"human\.rate_hz must be >= 0"):
+        HumanControlConfig(rate_hz=-1.0).validate("human.")
+    HumanControlConfig(rate_hz=0.0).validate("human.")

@@ -14,10 +14,12 @@ import math
 
 import numpy as np
 import pytest
+from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource
 
+from drake_prosthesis.control.id_clf_qp import IDCLFQP, QPWeights
 from drake_prosthesis.control.prosthesis_controller import Diagnostics
 from drake_prosthesis.control.res_clf import RESCLF
 from drake_prosthesis.estimation.force_estimator import ForceEstimator
@@ -26,6 +28,7 @@ from drake_prosthesis.gait.outputs import output_terms
 from drake_prosthesis.gait.phase_variable import phase
 from drake_prosthesis.models.params import ModelParams
 from drake_prosthesis.plant.hybrid_plant import PNS, PS
+from drake_prosthesis.plant.subsystem import ProsthesisSubsystem
 from drake_prosthesis.sim.metrics import (
     closed_loop_clf_fraction,
     controller_metrics,
@@ -412,3 +415,138 @@ def test_controller_metrics_of_a_synthetic_run():
     used = (domain == PS) & (sensor_invalid == 0)
     nrmse = np.sqrt(np.mean(err[used] ** 2)) / np.sqrt(np.mean(true[used] ** 2))
     assert m["force_estimate_nrmse"] == pytest.approx(nrmse)
+
+
+# --- the ID-CLF-QP's rows of eq. 8-9, by hand -----------------------------------------
+def _drake_terms(model, q, v):
+    """D, H (= C q̇ − g), and the sole's J, J̇ q̇, from Drake in a context of our own."""
+    plant = model.plant
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    plant.SetVelocities(context, v)
+    frame, world = plant.GetFrameByName("prosthesis_sole"), plant.world_frame()
+    J = plant.CalcJacobianTranslationalVelocity(context, JacobianWrtVariable.kV, frame,
+                                                np.zeros(3), world, world)[[0, 2]]
+    Jdot_v = plant.CalcBiasTranslationalAcceleration(context, JacobianWrtVariable.kV, frame,
+                                                     np.zeros(3), world, world)[[0, 2], 0]
+    H = plant.CalcBiasTerm(context) - plant.CalcGravityGeneralizedForces(context)
+    return plant.CalcMassMatrix(context), H, J, Jdot_v
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_qp_rows_are_eq8_term_by_term(sub_sim, seed):
+    """For any Υ = (q̈̄, u, λ̄, δ): the dynamics row is D̄ q̈̄ + H̄ − B̄ u − J̄_hᵀ λ̄ − F, the
+    CLF row is V̇(q̈̄) − δ + (γ/ε) V with V̇ from finite differences of y(q) and P_ε, γ
+    by hand, and the cost is ‖J_y q̈̄ + J̇_y q̇ − ν_pd‖² + ‖J_h q̈̄ + J̇_h q̇‖² + σ‖Υ‖² + ρ δ
+    up to a constant; the solution satisfies eq. 4 and pushes on the ground (λ_z > 0)."""
+    rng = np.random.default_rng(seed)
+    model = sub_sim
+    q0, v0, _ = _motion(model, seed, interface_rigid=False)
+    g = _gait_around(model, q0, "prosthesis_sole", ["prosthesis_knee"], seed)
+    eps, sigma, rho = 0.1, 1e-3, 1e3
+    clf = RESCLF(1, eps)
+    qp = IDCLFQP(ProsthesisSubsystem(model), clf, np.array([1e4]), QPWeights(sigma, rho))
+    F = rng.normal(scale=100.0, size=model.nv)
+    mats = qp.assemble(q0, v0, g, F)
+    D, H, J_h, Jh_dot_v = _drake_terms(model, q0, v0)
+    P_eps = np.diag([1 / eps, 1.0]) @ _care_by_hand(1.0, 1.0) @ np.diag([1 / eps, 1.0])
+    gamma = 1.0 / np.linalg.eigvalsh(_care_by_hand(1.0, 1.0)).max()
+    y = _y_by_hand(model, q0, g)
+    y_dot = _finite_differences(lambda q: _y_by_hand(model, q, g), q0, v0, 0 * v0)[0]
+    xi = np.concatenate([y, y_dot])
+    V = xi @ P_eps @ xi
+    nu_pd = -y / eps**2 - math.sqrt(3.0) * y_dot / eps
+    assert mats.V == pytest.approx(V, rel=1e-7)
+    assert mats.bound == pytest.approx(-gamma / eps * V, rel=1e-7)
+    nv, nu, nh = qp.sizes
+
+    def cost(x):
+        return 0.5 * x @ mats.Q @ x + mats.b @ x
+
+    def cost_by_hand(x):
+        qdd = x[:nv]
+        ydd = _finite_differences(lambda q: _y_by_hand(model, q, g), q0, v0, qdd)[1]
+        return (np.sum((ydd - nu_pd) ** 2) + np.sum((J_h @ qdd + Jh_dot_v) ** 2)
+                + sigma * x @ x + rho * x[-1])
+
+    xs = [rng.normal(size=nv + nu + nh + 1) for _ in range(4)]
+    offset = cost_by_hand(xs[0]) - cost(xs[0])
+    for x in xs:
+        qdd, u, lam, delta = x[:nv], x[nv:nv + nu], x[nv + nu:-1], x[-1]
+        assert mats.Aeq @ x - mats.beq == pytest.approx(
+            D @ qdd + H - model.B @ u - J_h.T @ lam - F, rel=1e-7, abs=1e-7)
+        ydd = _finite_differences(lambda q: _y_by_hand(model, q, g), q0, v0, qdd)[1]
+        h = 1e-7  # V̇ = d/dt ξᵀ P_ε ξ along ξ̇ = (ẏ, ÿ)
+        xi_dot = np.concatenate([y_dot, ydd])
+        vdot = ((xi + h * xi_dot) @ P_eps @ (xi + h * xi_dot)
+                - (xi - h * xi_dot) @ P_eps @ (xi - h * xi_dot)) / (2 * h)
+        row = (mats.Aclf @ x)[0] - mats.clf_ub
+        assert row == pytest.approx(vdot - delta + gamma / eps * V, rel=1e-5, abs=1e-4)
+        assert cost(x) + offset == pytest.approx(cost_by_hand(x), rel=1e-6, abs=1e-6)
+    r = qp.solve(q0, v0, g, F)
+    assert r.success
+    assert D @ r.qdd + H == pytest.approx(model.B @ r.u + J_h.T @ r.lam + F, rel=1e-5, abs=1e-3)
+    assert r.Vdot <= r.bound + r.delta + 1e-6
+    assert 0.0 < r.solve_time_s < 1.0
+
+
+def test_qp_contact_multiplier_is_the_grounds_push_at_rest(sub_sim):
+    """Upright and still on the sole with the knee at its desired angle and no other
+    force: λ̄_h carries about the prosthesis's weight, upward (λ_z ≈ m g > 0; the
+    leg, its CoM not quite over the sole, starts to tip, so λ_x is small, not 0)."""
+    model = sub_sim
+    q, v = np.zeros(model.nq), np.zeros(model.nv)
+    model.set_state(q, v)
+    q[model.q_index("base_z")] = -model.point_position("prosthesis_sole")[1]
+    g = DomainGait(name="ps", stance_foot="prosthesis_sole", theta_plus=-0.3,
+                   theta_minus=0.3, outputs=["prosthesis_knee"], bezier=[[0.0] * 6])
+    qp = IDCLFQP(ProsthesisSubsystem(model), RESCLF(1, 0.1), np.array([1e4]),
+                 QPWeights(1e-10, 1e4))
+    r = qp.solve(q, v, g, np.zeros(model.nv))
+    weight = model.plant.CalcTotalMass(model.context) * 9.81
+    assert r.success
+    assert r.lam[1] == pytest.approx(weight, rel=0.05) and abs(r.lam[0]) < 0.05 * weight
+
+
+# --- eq. 1-3 with Baumgarte terms and an external force, by hand ----------------------
+def test_constrained_dynamics_with_baumgarte_and_external_force(full_sim):
+    """D q̈ + H = B u + τ_ext + J_hᵀ λ_h (Drake's D, H) and, with Baumgarte rate α,
+    J_h q̈ + J̇_h q̇ = −2α J_h q̇ − α² h: the interface and the stance foot both off
+    their constraint (h ≠ 0, J_h q̇ ≠ 0)."""
+    from drake_prosthesis.plant.constraints import InterfaceConstraint, PointContact
+    from drake_prosthesis.plant.dynamics import affine_in_torque, solve_constrained
+
+    model = full_sim
+    q, v = np.random.default_rng(5).normal(scale=0.3, size=(2, model.nq))
+    anchor = (0.05, -0.02)
+    constraints = [InterfaceConstraint(), PointContact("left_sole", anchor)]
+    u = np.random.default_rng(6).normal(scale=20.0, size=model.B.shape[1])
+    tau_ext = np.random.default_rng(7).normal(scale=30.0, size=model.nv)
+    alpha = 7.0
+    sol = solve_constrained(model, constraints, q, v, u, baumgarte_rate=alpha, external=tau_ext)
+    plant = model.plant
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    plant.SetVelocities(context, v)
+    D = plant.CalcMassMatrix(context)
+    H = plant.CalcBiasTerm(context) - plant.CalcGravityGeneralizedForces(context)
+    frame, world = plant.GetFrameByName("left_sole"), plant.world_frame()
+    p = plant.CalcPointsPositions(context, frame, np.zeros(3), world)[[0, 2], 0]
+    Jp = plant.CalcJacobianTranslationalVelocity(context, JacobianWrtVariable.kV, frame,
+                                                 np.zeros(3), world, world)[[0, 2]]
+    bp = plant.CalcBiasTranslationalAcceleration(context, JacobianWrtVariable.kV, frame,
+                                                 np.zeros(3), world, world)[[0, 2], 0]
+    rows = [model.v_index(j) for j in ("socket_x", "socket_z", "socket_pitch")]
+    Jf = np.eye(model.nv)[rows]
+    J = np.vstack([Jf, Jp])
+    h = np.concatenate([q[[model.q_index(j) for j in ("socket_x", "socket_z",
+                                                       "socket_pitch")]], p - anchor])
+    bias = np.concatenate([np.zeros(3), bp])
+    assert D @ sol.vdot + H == pytest.approx(model.B @ u + tau_ext + J.T @ sol.lam, abs=1e-8)
+    assert J @ sol.vdot + bias == pytest.approx(-2 * alpha * J @ v - alpha**2 * h, abs=1e-8)
+    assert np.abs(h).max() > 1e-2 and np.abs(J @ v).max() > 1e-2
+    assert sol.multiplier("F_f") == pytest.approx(sol.lam[:3])
+    assert sol.multiplier("lambda_g") == pytest.approx(sol.lam[3:])
+    assert sol.multiplier("no such constraint").shape == (0,)
+    r = affine_in_torque(model, constraints, q, v)
+    assert not r.A.flags.writeable and not r.L.flags.writeable
