@@ -336,10 +336,11 @@ def test_a_fault_inside_a_stance_keeps_the_estimate_after_it(sub_sim):
     bad = q.copy()
     bad[0] = np.nan
     tick.set(bad, v, PS)
-    d = tick.run(2 * T)["d"]
-    assert d.sensor_invalid == 1.0 and d.domain == PS
+    for k in (2, 3):                          # two bad ticks
+        d = tick.run(k * T)["d"]
+        assert d.sensor_invalid == 1.0 and d.domain == PS
     tick.set(q, v, PS)
-    r = tick.run(3 * T)
+    r = tick.run(4 * T)
     assert r["d"].estimate_available == 1.0 and r["d"].fallback == 0.0
     assert r["F_used"] == pytest.approx(tick.F_hat)
 
@@ -518,11 +519,11 @@ def test_estimator_skips_a_nan_sample_and_differences_across_the_gap(sub_sim):
 
 def test_estimator_refuses_n_below_1(sub_sim):
     from drake_prosthesis.estimation.force_estimator import ForceEstimator
-    with pytest.raises(ValueError, match="n_average must be >= 1"):
+    with pytest.raises(ValueError, match="^n_average must be >= 1$"):
         ForceEstimator(sub_sim, 1e-3, 0)
 
 
-@pytest.mark.parametrize("rate", [1000.0, 0.0])
+@pytest.mark.parametrize("rate", [1000.0, 1.0, 0.0])
 def test_human_controller_system_outputs_its_torque_held_or_continuous(full_sim, rate):
     """Held (rate > 0): u_r is the law at the last tick, on the ticks of 1/rate from 0;
     continuous (rate 0): the law at this instant's inputs."""
@@ -565,3 +566,34 @@ def test_human_rate_must_not_be_negative():
     with pytest.raises(UserError, match=r"human\.rate_hz must be >= 0"):
         HumanControlConfig(rate_hz=-1.0).validate("human.")
     HumanControlConfig(rate_hz=0.0).validate("human.")
+
+
+def test_qp_torque_box_binds_when_the_unbounded_torque_exceeds_it(sub_sim):
+    """The torque box is a constraint of the QP, not only the controller's clip: with
+    a limit a tenth of the unbounded solution's torque, the QP's u sits on the limit."""
+    q, v = _stance_state(sub_sim)
+    q[sub_sim.q_index("prosthesis_knee")] += 0.3           # far off the desired knee angle
+    g = GAIT.domain("ps").prosthesis_part()
+    sub = ProsthesisSubsystem(sub_sim)
+    F = np.zeros(sub_sim.nv)
+    free = IDCLFQP(sub, RESCLF(1, 0.05), np.array([1e6])).solve(q, v, g, F)
+    limit = abs(free.u[0]) / 10
+    assert limit > 0.1
+    boxed = IDCLFQP(sub, RESCLF(1, 0.05), np.array([limit])).solve(q, v, g, F)
+    assert boxed.success and abs(boxed.u[0]) == pytest.approx(limit, rel=1e-5)
+
+
+def test_a_qp_with_non_finite_coefficients_is_not_solved_and_says_so(sub_sim):
+    """A NaN force: not handed to OSQP; NaN decision variables, the tick's own V and
+    bound (finite: they do not depend on the force), status NOT_FINITE, no solve time."""
+    q, v = _stance_state(sub_sim)
+    g = GAIT.domain("ps").prosthesis_part()
+    qp = IDCLFQP(ProsthesisSubsystem(sub_sim), RESCLF(1, 0.05), np.array([U_MAX]))
+    good = qp.solve(q, v, g, np.zeros(sub_sim.nv))
+    r = qp.solve(q, v, g, np.full(sub_sim.nv, np.nan))
+    assert r.status == -100 and not r.success and r.solve_time_s == 0.0
+    for x, n in ((r.u, 1), (r.lam, 2), (r.qdd, sub_sim.nv)):
+        assert x.shape == (n,) and np.all(np.isnan(x))
+    assert np.isnan(r.delta) and np.isnan(r.Vdot)
+    assert (r.V, r.bound) == pytest.approx((good.V, good.bound))
+    assert r.J_h == pytest.approx(good.J_h) and r.outputs.y == pytest.approx(good.outputs.y)

@@ -509,7 +509,8 @@ def test_qp_contact_multiplier_is_the_grounds_push_at_rest(sub_sim):
 
 
 # --- eq. 1-3 with Baumgarte terms and an external force, by hand ----------------------
-def test_constrained_dynamics_with_baumgarte_and_external_force(full_sim):
+@pytest.mark.parametrize("alpha", [0.5, 7.0])
+def test_constrained_dynamics_with_baumgarte_and_external_force(full_sim, alpha):
     """D q̈ + H = B u + τ_ext + J_hᵀ λ_h (Drake's D, H) and, with Baumgarte rate α,
     J_h q̈ + J̇_h q̇ = −2α J_h q̇ − α² h: the interface and the stance foot both off
     their constraint (h ≠ 0, J_h q̇ ≠ 0)."""
@@ -522,7 +523,6 @@ def test_constrained_dynamics_with_baumgarte_and_external_force(full_sim):
     constraints = [InterfaceConstraint(), PointContact("left_sole", anchor)]
     u = np.random.default_rng(6).normal(scale=20.0, size=model.B.shape[1])
     tau_ext = np.random.default_rng(7).normal(scale=30.0, size=model.nv)
-    alpha = 7.0
     sol = solve_constrained(model, constraints, q, v, u, baumgarte_rate=alpha, external=tau_ext)
     plant = model.plant
     context = plant.CreateDefaultContext()
@@ -550,3 +550,61 @@ def test_constrained_dynamics_with_baumgarte_and_external_force(full_sim):
     assert sol.multiplier("no such constraint").shape == (0,)
     r = affine_in_torque(model, constraints, q, v)
     assert not r.A.flags.writeable and not r.L.flags.writeable
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_qp_torque_is_the_feedback_linearizing_torque(sub_sim, seed):
+    """With the CLF row inactive and no torque limit, the QP's torque makes ÿ = ν_pd
+    through eq. 4-5 with the contact hard: Drake's D, H, J_h and ÿ from finite
+    differences of y(q), solved here."""
+    model = sub_sim
+    q0, v0, _ = _motion(model, seed, interface_rigid=False)
+    g = _gait_around(model, q0, "prosthesis_sole", ["prosthesis_knee"], seed)
+    F = np.random.default_rng(seed).normal(scale=100.0, size=model.nv)
+    clf = RESCLF(1, 0.1)
+    r = IDCLFQP(ProsthesisSubsystem(model), clf, np.array([1e6]),
+                QPWeights(sigma=1e-12, rho=1e4)).solve(q0, v0, g, F)
+    D, H, J, Jdot_v = _drake_terms(model, q0, v0)
+    n, k = model.nv, 2
+    kkt = np.block([[D, -J.T], [J, np.zeros((k, k))]])
+
+    def response(u):                       # q̈ under u, contact held
+        return np.linalg.solve(kkt, np.concatenate([model.B @ u + F - H, -Jdot_v]))[:n]
+
+    def ydd(u):
+        return _finite_differences(lambda q: _y_by_hand(model, q, g), q0, v0, response(u))[1]
+
+    y = _y_by_hand(model, q0, g)
+    y_dot = _finite_differences(lambda q: _y_by_hand(model, q, g), q0, v0, 0 * v0)[0]
+    nu = clf.nu_pd(y, y_dot)
+    a0, a1 = ydd(np.zeros(1)), ydd(np.ones(1))  # ÿ is affine in u
+    u_fl = (nu - a0) / (a1 - a0)
+    assert r.success and r.delta < 1e-6
+    # The QP's contact is soft (a cost term, eq. 8), the hand solution's hard: 5e-5 apart.
+    assert r.u == pytest.approx(u_fl, rel=1e-4, abs=1e-4)
+
+
+def test_qp_solution_is_the_optimum_of_its_matrices_to_solver_precision(sub_sim):
+    """Where the inequalities are inactive, the QP's optimum is the equality-constrained
+    least-squares solution of its own cost and eq. 4 row (a KKT solve here): OSQP at
+    its tolerances (1e-7) agrees to 1e-6 in u (a loose solver setting does not)."""
+    model, g = sub_sim, None
+    rng = np.random.default_rng(11)
+    compared = 0
+    for seed in range(30):
+        q0, v0, _ = _motion(model, seed, interface_rigid=False)
+        g = _gait_around(model, q0, "prosthesis_sole", ["prosthesis_knee"], seed)
+        F = rng.normal(scale=200.0, size=model.nv)
+        qp = IDCLFQP(ProsthesisSubsystem(model), RESCLF(1, 0.05), np.array([1e4]))
+        mats = qp.assemble(q0, v0, g, F)
+        n, m = mats.Q.shape[0] - 1, mats.Aeq.shape[0]         # without δ (= 0 here)
+        kkt = np.block([[mats.Q[:n, :n], mats.Aeq[:, :n].T], [mats.Aeq[:, :n], np.zeros((m, m))]])
+        x = np.linalg.solve(kkt, np.concatenate([-mats.b[:n], mats.beq]))[:n]
+        nv, nu, _ = qp.sizes
+        u = x[nv:nv + nu]
+        if mats.Aclf[0, :n] @ x > mats.clf_ub or np.abs(u).max() > 1e4:
+            continue                                           # an inequality binds
+        r = qp.solve(q0, v0, g, F)
+        assert r.success and r.u == pytest.approx(u, rel=1e-6, abs=1e-6), seed
+        compared += 1
+    assert compared >= 4
