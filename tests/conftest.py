@@ -52,3 +52,11 @@ def random_state(model: PlanarModel, seed: int, interface_rigid: bool = True):
             q[model.q_index(j)] = 0.0
             v[model.v_index(j)] = 0.0
     return q, v
+
+
+def care_by_hand(q1: float, q2: float) -> np.ndarray:
+    """P of the CARE Fᵀ P + P F − P G Gᵀ P + Q = 0 for one output ÿ = ν (RES-CLF, paper
+    §III-A), Q = diag(q1, q2), entrywise: p12² = q1, p11 = p12 p22, p22² = 2 p12 + q2."""
+    p12 = np.sqrt(q1)
+    p22 = np.sqrt(q2 + 2 * p12)
+    return np.array([[p12 * p22, p12], [p12, p22]])

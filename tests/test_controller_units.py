@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from conftest import random_state
+from conftest import care_by_hand, random_state
 from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.control.human_controller import HumanControlConfig, HumanController
 from drake_prosthesis.control.id_clf_qp import IDCLFQP, QPWeights
@@ -408,13 +408,8 @@ def test_controller_outputs_are_held_state_not_feedthrough(sub_sim):
 
 def test_controller_builds_its_clf_from_the_configured_weights(sub_sim):
     ctrl = Tick(sub_sim, clf_q_diag=[4.0, 0.5], epsilon=0.2).ctrl
-    assert ctrl.clf.P == pytest.approx(_care_by_hand(4.0, 0.5), rel=1e-9)
+    assert ctrl.clf.P == pytest.approx(care_by_hand(4.0, 0.5), rel=1e-9)
     assert ctrl.clf.epsilon == 0.2
-
-
-def _care_by_hand(q1: float, q2: float) -> np.ndarray:
-    p12, p22 = np.sqrt(q1), np.sqrt(q2 + 2 * np.sqrt(q1))
-    return np.array([[p12 * p22, p12], [p12, p22]])
 
 
 def test_software_fault_names_its_time(sub_sim):

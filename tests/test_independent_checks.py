@@ -19,6 +19,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource
 
+from conftest import care_by_hand
 from drake_prosthesis.control.id_clf_qp import IDCLFQP, QPWeights
 from drake_prosthesis.control.prosthesis_controller import Diagnostics
 from drake_prosthesis.control.res_clf import RESCLF
@@ -175,19 +176,11 @@ def test_phase_rate_and_acceleration_match_finite_differences(request, fixture, 
 
 
 # --- RES-CLF: the closed form for one output -----------------------------------------
-def _care_by_hand(q1: float, q2: float) -> np.ndarray:
-    """P of Fᵀ P + P F − P G Gᵀ P + Q = 0 for ÿ = ν, Q = diag(q1, q2): entrywise,
-    p12² = q1, p11 = p12 p22, p22² = 2 p12 + q2."""
-    p12 = math.sqrt(q1)
-    p22 = math.sqrt(q2 + 2 * p12)
-    return np.array([[p12 * p22, p12], [p12, p22]])
-
-
 @pytest.mark.parametrize("q1, q2, eps", [(1.0, 1.0, 0.05), (1.0, 1.0, 0.1), (4.0, 0.5, 0.2),
                                          (0.3, 2.0, 0.05)])
 def test_res_clf_equals_the_closed_form_for_one_output(q1, q2, eps):
     clf = RESCLF(1, eps, np.diag([q1, q2]))
-    P = _care_by_hand(q1, q2)
+    P = care_by_hand(q1, q2)
     assert clf.P == pytest.approx(P, rel=1e-9)
     P_eps = np.diag([1 / eps, 1.0]) @ P @ np.diag([1 / eps, 1.0])
     assert clf.P_eps == pytest.approx(P_eps, rel=1e-9)
@@ -214,7 +207,7 @@ def test_res_clf_vdot_matches_finite_differences_along_the_flow(seed):
     rng = np.random.default_rng(seed)
     eps = [0.05, 0.1, 0.2, 0.5][seed]
     clf = RESCLF(1, eps)
-    P_eps = np.diag([1 / eps, 1.0]) @ _care_by_hand(1.0, 1.0) @ np.diag([1 / eps, 1.0])
+    P_eps = np.diag([1 / eps, 1.0]) @ care_by_hand(1.0, 1.0) @ np.diag([1 / eps, 1.0])
 
     def V(xi):
         return float(xi @ P_eps @ xi)
@@ -230,7 +223,7 @@ def test_res_clf_vdot_matches_finite_differences_along_the_flow(seed):
     # Closed loop ξ̇ = (F − G K) ξ with ν_pd: V(t) ≤ V(0) e^{−(γ/ε) t}.
     K = np.hstack([clf.Kp, clf.Kd])
     A = F - G @ K
-    gamma = 1.0 / np.linalg.eigvalsh(_care_by_hand(1.0, 1.0)).max()
+    gamma = 1.0 / np.linalg.eigvalsh(care_by_hand(1.0, 1.0)).max()
     for _ in range(20):
         xi0 = rng.normal(size=2)
         for t in np.linspace(0.01, 5.0, 30) * eps:
@@ -449,8 +442,8 @@ def test_qp_rows_are_eq8_term_by_term(sub_sim, seed):
     F = rng.normal(scale=100.0, size=model.nv)
     mats = qp.assemble(q0, v0, g, F)
     D, H, J_h, Jh_dot_v = _drake_terms(model, q0, v0)
-    P_eps = np.diag([1 / eps, 1.0]) @ _care_by_hand(1.0, 1.0) @ np.diag([1 / eps, 1.0])
-    gamma = 1.0 / np.linalg.eigvalsh(_care_by_hand(1.0, 1.0)).max()
+    P_eps = np.diag([1 / eps, 1.0]) @ care_by_hand(1.0, 1.0) @ np.diag([1 / eps, 1.0])
+    gamma = 1.0 / np.linalg.eigvalsh(care_by_hand(1.0, 1.0)).max()
     y = _y_by_hand(model, q0, g)
     y_dot = _finite_differences(lambda q: _y_by_hand(model, q, g), q0, v0, 0 * v0)[0]
     xi = np.concatenate([y, y_dot])
