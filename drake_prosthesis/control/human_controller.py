@@ -23,6 +23,7 @@ from drake_prosthesis.gait.gait_file import Gait
 from drake_prosthesis.gait.outputs import output_terms
 from drake_prosthesis.plant.dynamics import affine_in_torque
 from drake_prosthesis.plant.hybrid_plant import DOMAINS, HumanProsthesisPlant
+from drake_prosthesis.plant.planar_model import PlanarModel
 
 
 @dc.dataclass
@@ -49,9 +50,12 @@ class HumanController(LeafSystem):
     Outputs: ``u_r`` and ``y`` (the human's output errors, for the logs).
     """
 
-    def __init__(self, plant: HumanProsthesisPlant, gait: Gait, config: HumanControlConfig):
+    def __init__(self, plant: HumanProsthesisPlant, gait: Gait, config: HumanControlConfig,
+                 model: PlanarModel | None = None):
         super().__init__()
-        self.plant, self.model, self.config = plant, plant.model, config
+        # ``model``: the controller's own copy of the full model (default: the plant's).
+        self.plant, self.config = plant, config
+        self.model = model if model is not None else plant.model
         self.gaits = {i: gait.domain(name).human_part() for i, name in enumerate(DOMAINS)}
 
         names = self.model.actuator_names()

@@ -25,15 +25,18 @@ from drake_prosthesis.gait.gait_file import Gait
 from drake_prosthesis.gait.outputs import output_terms
 from drake_prosthesis.plant.dynamics import affine_in_torque
 from drake_prosthesis.plant.hybrid_plant import DOMAINS, HumanProsthesisPlant
+from drake_prosthesis.plant.planar_model import PlanarModel
 
 
 class InteractionForceOracle(LeafSystem):
     """Inputs ``x``, ``domain``; output ``F_f`` under the full-order FL torque."""
 
     def __init__(self, plant: HumanProsthesisPlant, gait: Gait, human: HumanController,
-                 clf: RESCLF):
+                 clf: RESCLF, model: PlanarModel | None = None):
         super().__init__()
-        self.plant, self.model = plant, plant.model
+        # ``model``: the oracle's own copy of the full model (default: the plant's).
+        self.plant = plant
+        self.model = model if model is not None else plant.model
         self.gaits = {i: gait.domain(name) for i, name in enumerate(DOMAINS)}
         self.human = human
         self.clf = clf

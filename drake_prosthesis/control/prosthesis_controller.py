@@ -8,17 +8,20 @@ outputs are held between ticks (a zero-order hold).
 
 It reads only what a prosthesis could: its own state x̄ = (q̄, q̄̇) (from the
 sensor system), the domain (foot switch), the swing phase, the force
-estimator's 𝓕^avg, and — only for ``id-clf-qp-ff``, as in the paper's
-simulation — the plant's exact F_f.
+estimator's 𝓕^avg, and — only where a law asks for the exact F_f of eq. 3
+(``id-clf-qp-ff``, and the paper simulation's swing law, ``swing_force:
+exact``) — the F_f oracle's. Which it needs it declares (``force_source``:
+``FORCE_SOURCES``); the Prosthesis diagram wires the F_f input only then.
 
 A QP that fails (or is only "solved inaccurate") never reaches the motor:
 that tick falls back to the PD law and is counted. Every torque is clipped
-to the motor limits. Faults (``faults``): a measurement that is not finite
-(a NaN reading) holds the last torque for up to ``fault_hold_s``, then
-commands zero torque (a passive knee) until the sensors recover; a missed
-tick holds every output for another tick. Each is flagged in the tick's
-``Diagnostics`` (``sensor_invalid``, ``torque_held``, ``torque_zeroed``,
-``missed_tick``), so the summary counts them with their times.
+to the motor limits (``hardware.motor.saturate``). Faults (``faults``): a
+measurement that is not finite (a NaN reading) holds the last torque for
+up to ``fault_hold_s``, then commands zero torque (a passive knee) until
+the sensors recover; a missed tick holds every output for another tick.
+Each is flagged in the tick's ``Diagnostics`` (``sensor_invalid``,
+``torque_held``, ``torque_zeroed``, ``missed_tick``), so the summary counts
+them with their times.
 """
 
 
@@ -27,7 +30,7 @@ import math
 
 import numpy as np
 from pydrake.common.containers import namedview
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import LeafSystem
 
 from drake_prosthesis.common.config_io import require_positive
 from drake_prosthesis.common.errors import UserError
@@ -41,12 +44,23 @@ from drake_prosthesis.control.res_clf import RESCLF
 from drake_prosthesis.gait.gait_file import Gait
 from drake_prosthesis.gait.outputs import output_terms
 from drake_prosthesis.hardware.faults import FaultConfig, InjectedSoftwareFault
+from drake_prosthesis.hardware.motor import saturate
 from drake_prosthesis.plant.hybrid_plant import PS
 from drake_prosthesis.plant.subsystem import ProsthesisSubsystem
 
 STANCE_LAWS = ("pd", "id-clf-qp", "id-clf-qp-ff", "id-clf-qp-fest")
 SWING_LAWS = ("feedback-linearization", "pd")
 SWING_FORCES = ("exact", "estimate", "none")
+#: Where a law's interaction force comes from: nowhere ("none"), the force
+#: estimator's 𝓕^avg (eq. 10-12, "estimator") or the exact F_f of eq. 3 under
+#: the full-order feedback-linearizing torque ("oracle", a simulation-only
+#: signal). Listed from the least to the most the prosthesis must be given.
+FORCE_SOURCES = ("none", "estimator", "oracle")
+#: The force each stance law needs (eq. 8: none or exact F_f; eq. 9: 𝓕^est).
+STANCE_FORCE = {"pd": "none", "id-clf-qp": "none", "id-clf-qp-ff": "oracle",
+                "id-clf-qp-fest": "estimator"}
+#: The force of each ``swing_force`` setting of the swing feedback linearization.
+SWING_FORCE = {"exact": "oracle", "estimate": "estimator", "none": "none"}
 
 Diagnostics = namedview("Diagnostics", [
     "domain", "tau", "y", "y_dot", "y_desired", "V", "Vdot", "bound", "delta", "qp_status",
@@ -56,9 +70,31 @@ Diagnostics = namedview("Diagnostics", [
 UNMEASURED_FLAGS = ("sensor_invalid", "missed_tick")
 
 
+#: What the controller remembers between ticks besides its held outputs: the
+#: ticks in a row with a non-finite measurement, and the domain of the last
+#: tick (−1 before the first).
+TickMemory = namedview("TickMemory", ["invalid_ticks", "previous_domain"])
+
+
+def diagnostics_fields() -> tuple[str, ...]:
+    """The names of a ``diagnostics`` row's columns, in order."""
+    return tuple(Diagnostics.get_fields())
+
+
 def diagnostic(rows: np.ndarray, name: str) -> np.ndarray:
     """One ``Diagnostics`` field over logged rows (ticks × fields)."""
-    return rows[:, Diagnostics._fields.index(name)]
+    return rows[:, diagnostics_fields().index(name)]
+
+
+@dc.dataclass
+class Held:
+    """What a tick leaves held until the next: the four outputs and the memory."""
+
+    u: np.ndarray
+    JtL: np.ndarray
+    F: np.ndarray
+    diag: np.ndarray
+    memory: np.ndarray
 
 
 @dc.dataclass
@@ -73,7 +109,11 @@ class Command:
 
 @dc.dataclass
 class ProsthesisControlConfig:
-    """The prosthesis side. Defaults: the paper's simulation (1 kHz, N = 1)."""
+    """The prosthesis's laws and its tick. Defaults: the paper's simulation (1 kHz, N = 1).
+
+    ``rate_hz`` is the prosthesis's one rate: its sensors, force estimator,
+    controller and motor drive all tick every ``period_s``.
+    """
 
     stance: str = "id-clf-qp-fest"
     swing: str = "feedback-linearization"
@@ -126,13 +166,30 @@ class ProsthesisControlConfig:
         return 1.0 / self.rate_hz
 
 
+def force_source(config: ProsthesisControlConfig) -> str:
+    """The F_f source the configured laws need: the most of the stance law's
+    (``STANCE_FORCE``) and, for the swing feedback linearization, its ``swing_force``."""
+    needs = [STANCE_FORCE[config.stance]]
+    if config.swing == "feedback-linearization":
+        needs.append(SWING_FORCE[config.swing_force])
+    return max(needs, key=FORCE_SOURCES.index)
+
+
+def stance_clf(config: ProsthesisControlConfig, n_outputs: int) -> RESCLF:
+    """The RES-CLF of eq. 6 for ``n_outputs`` prosthesis outputs: ε and Q = diag(q ⊗ 1)."""
+    q_diag = np.array(config.clf_q_diag, float)
+    return RESCLF(n_outputs, config.epsilon, np.diag(np.repeat(q_diag, n_outputs)))
+
+
 class ProsthesisController(LeafSystem):
     """Stance and swing laws of the prosthesis, updated every ``period_s``.
 
     Inputs: ``x_bar`` (q̄, q̄̇), ``domain``, ``swing_phase`` (τ, τ̇ in pns),
-    ``F_hat`` (𝓕^avg), ``F_f`` (exact, used by ``id-clf-qp-ff`` only).
-    Outputs (held): ``u_s``, ``Jh_T_lambda`` (J̄_hᵀ λ̄_h of the last QP, for the
-    estimator) and ``diagnostics`` (a ``Diagnostics`` vector).
+    ``F_hat`` (𝓕^avg), ``F_f`` (exact; read only when ``force_source`` is
+    "oracle"). Outputs (held): ``u_s``, ``Jh_T_lambda`` (J̄_hᵀ λ̄_h of the last
+    QP, for the estimator), ``F_used`` and ``diagnostics`` (a ``Diagnostics``
+    vector). The ``ProsthesisControllerProtocol`` of ``prosthesis/`` is this
+    class's outside.
     """
 
     def __init__(self, subsystem: ProsthesisSubsystem, gait: Gait, u_max: np.ndarray,
@@ -143,12 +200,11 @@ class ProsthesisController(LeafSystem):
         self.gait_ps = gait.domain("ps").prosthesis_part()
         self.gait_pns = gait.domain("pns").prosthesis_part()
         self.u_max = np.asarray(u_max, float)
+        self.force_source = force_source(config)
         self.joints = self.gait_ps.outputs
         self._v_idx = [self.model.v_index(j) for j in self.joints]
         self._q_idx = [self.model.q_index(j) for j in self.joints]
-        q_diag = np.array(config.clf_q_diag, float)
-        self.clf = RESCLF(len(self.joints), config.epsilon,
-                          np.diag(np.repeat(q_diag, len(self.joints))))
+        self.clf = stance_clf(config, len(self.joints))
         self.qp = IDCLFQP(subsystem, self.clf, self.u_max,
                           QPWeights(config.qp_sigma, config.qp_rho, config.qp_max_iter))
         nq, nv, nu = self.model.nq, self.model.nv, self.model.B.shape[1]
@@ -158,48 +214,44 @@ class ProsthesisController(LeafSystem):
         self.phase_port = self.DeclareVectorInputPort("swing_phase", 2)
         self.F_hat_port = self.DeclareVectorInputPort("F_hat", nv)
         self.F_f_port = self.DeclareVectorInputPort("F_f", 3)
-        self._n_diag = len(Diagnostics._fields)
-        # Discrete state: [u_s | J̄_hᵀλ̄_h | F used | diagnostics | consecutive
-        # ticks with a non-finite measurement | previous domain].
-        self._slices = {"u": slice(0, nu), "JtL": slice(nu, nu + nv),
-                        "F": slice(nu + nv, nu + 2 * nv),
-                        "diag": slice(nu + 2 * nv, nu + 2 * nv + self._n_diag)}
-        size = nu + 2 * nv + self._n_diag + 2
-        initial = np.zeros(size)
-        initial[-1] = -1.0
-        self._state = self.DeclareDiscreteState(initial)
-        self.DeclarePeriodicDiscreteUpdateEvent(config.period_s, 0.0, self._update)
-        self.DeclareVectorOutputPort("u_s", nu, self._out("u"), {self.xd_ticket()})
-        self.DeclareVectorOutputPort("Jh_T_lambda", nv, self._out("JtL"), {self.xd_ticket()})
-        self.DeclareVectorOutputPort("F_used", nv, self._out("F"), {self.xd_ticket()})
-        self.DeclareVectorOutputPort("diagnostics", self._n_diag, self._out("diag"),
-                                     {self.xd_ticket()})
+        self._n_diag = len(diagnostics_fields())
+        self._declare_held_state()
 
-    def _out(self, key: str):
-        s = self._slices[key]
+    def _declare_held_state(self) -> None:
+        """Discrete state, one group per held output (each its state output
+        port) and the ``TickMemory``; all updated every ``period_s``."""
+        memory = TickMemory(np.zeros(len(TickMemory.get_fields())))
+        memory.previous_domain = -1.0
+        sizes = {"u": self.nu, "JtL": self.nv, "F": self.nv, "diag": self._n_diag}
+        self._groups = {key: self.DeclareDiscreteState(n) for key, n in sizes.items()}
+        self._groups["memory"] = self.DeclareDiscreteState(memory[:])
+        self.DeclarePeriodicDiscreteUpdateEvent(self.config.period_s, 0.0, self._update)
+        for port, key in (("u_s", "u"), ("Jh_T_lambda", "JtL"), ("F_used", "F"),
+                          ("diagnostics", "diag")):
+            self.DeclareStateOutputPort(port, self._groups[key])
 
-        def calc(context, output: BasicVector) -> None:
-            output.SetFromVector(context.get_discrete_state(0).get_value()[s])
-        return calc
+    def _held(self, context) -> Held:
+        return Held(**{key: context.get_discrete_state(group).get_value()
+                       for key, group in self._groups.items()})
 
     # --- the tick ------------------------------------------------------------
     def _update(self, context, discrete_state) -> None:
-        t, xd = context.get_time(), context.get_discrete_state(0).get_value()
+        t, held = context.get_time(), self._held(context)
         if self.faults.active("software-exception", t, self.config.period_s):
             raise InjectedSoftwareFault(f"injected software fault at t = {t:.3f} s")
         if self.faults.active("missed-tick", t, self.config.period_s):
-            value = self._missed_tick(xd)
+            held = self._missed_tick(held)
         else:
-            value = self._tick(context, xd)
-        discrete_state.get_mutable_vector(0).SetFromVector(value)
+            held = self._tick(context, held)
+        for key, group in self._groups.items():
+            discrete_state.get_mutable_vector(group).SetFromVector(getattr(held, key))
 
-    def _tick(self, context, xd: np.ndarray) -> np.ndarray:
+    def _tick(self, context, held: Held) -> Held:
         x = self.x_port.Eval(context)
         domain = int(round(self.domain_port.Eval(context)[0]))
         if not np.all(np.isfinite(x)):
-            return self._invalid_measurement(xd, domain)
-        previous = xd[-1]
-        first_tick = domain != int(previous)
+            return self._invalid_measurement(held, domain)
+        first_tick = domain != int(TickMemory(held.memory).previous_domain)
         q, v = x[:self.nq], x[self.nq:]
         d = Diagnostics(np.zeros(self._n_diag))
         d.domain = domain
@@ -211,35 +263,36 @@ class ProsthesisController(LeafSystem):
         d.u_raw = u[0]
         if not np.all(np.isfinite(u)):
             u, d.fallback = np.zeros(self.nu), 1.0
-        u = np.clip(u, -self.u_max, self.u_max)
+        u = saturate(u, self.u_max)
         d.u = u[0]
-        return np.concatenate([u, cmd.JtL, cmd.force, d[:], [0.0, domain]])
+        memory = TickMemory(np.zeros(len(TickMemory.get_fields())))
+        memory.previous_domain = domain
+        return Held(u, cmd.JtL, cmd.force, d[:], memory[:])
 
-    def _invalid_measurement(self, xd: np.ndarray, domain: int) -> np.ndarray:
+    def _invalid_measurement(self, held: Held, domain: int) -> Held:
         """A NaN reading: hold the last torque for ``fault_hold_s``, then zero torque.
 
         The previous domain is kept, so the first good tick after an impact
         inside the fault still knows the estimator has nothing to go on.
         """
-        count = xd[-2] + 1
-        hold = count * self.config.period_s <= self.config.fault_hold_s + 1e-12
-        u = xd[self._slices["u"]] if hold else np.zeros(self.nu)
+        memory = TickMemory(held.memory.copy())
+        memory.invalid_ticks += 1
+        hold = memory.invalid_ticks * self.config.period_s <= self.config.fault_hold_s + 1e-12
+        u = held.u if hold else np.zeros(self.nu)
         d = Diagnostics(np.zeros(self._n_diag))
         d.tau = d.y = d.y_dot = d.y_desired = np.nan  # not measured this tick
         d.domain, d.sensor_invalid, d.u, d.u_raw = domain, 1.0, u[0], u[0]
         d.torque_held, d.torque_zeroed = float(hold), float(not hold)
-        return np.concatenate([u, xd[self._slices["JtL"]], xd[self._slices["F"]], d[:],
-                               [count, xd[-1]]])
+        return Held(u, held.JtL, held.F, d[:], memory[:])
 
-    def _missed_tick(self, xd: np.ndarray) -> np.ndarray:
+    def _missed_tick(self, held: Held) -> Held:
         """The controller did not run: every output holds; only the flags change."""
-        value = xd.copy()
-        d = Diagnostics(value[self._slices["diag"]])
+        d = Diagnostics(held.diag.copy())
         for flag in ("qp_solve_us", "qp_solved", "qp_failed", "fallback", "sensor_invalid",
                      "torque_held", "torque_zeroed"):
             setattr(d, flag, 0.0)
         d.missed_tick = 1.0
-        return value
+        return dc.replace(held, diag=d[:])
 
     def _force(self, context, q, v, which: str) -> np.ndarray:
         if which == "exact":

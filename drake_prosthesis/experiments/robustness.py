@@ -46,9 +46,9 @@ def _push(config: ScenarioConfig) -> None:
 
 
 def _noise(config: ScenarioConfig) -> None:
-    if config.sensors != "hardware":
+    if config.prosthesis.sensors != "hardware":
         raise _NotApplicable("encoder noise needs the hardware sensors")
-    config.hardware = dc.replace(config.hardware, seed=1, **NOISE)
+    config.prosthesis.hardware = dc.replace(config.prosthesis.hardware, seed=1, **NOISE)
 
 
 CASES: dict[str, Callable[[ScenarioConfig], None]] = {

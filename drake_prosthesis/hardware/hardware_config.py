@@ -10,7 +10,10 @@ parameters (``ProsthesisParams``), not settings here.
 What the paper does not give is a setting with a neutral default: the
 encoder resolution (8192 counts per motor revolution), the velocity
 estimate, the latency, the noise, the foot-switch delay. The defaults are
-a noise-free, latency-free 200 Hz prosthesis.
+a noise-free, latency-free prosthesis. The rate is not a setting here: the
+prosthesis has one, ``ProsthesisConfig.rate_hz``, that its sensors, estimator,
+controller and motor drive all run at; each hardware system is given its
+period T when it is built.
 """
 
 import dataclasses as dc
@@ -34,8 +37,6 @@ LATENCY_TICKS = (0, 1)
 class HardwareConfig:
     """Sampling, encoders, IMU, foot switch and motor drive of the prosthesis (§V)."""
 
-    #: Sample rate of the sensors and the motor drive (Hz); the paper's BBB runs at 200 Hz.
-    rate_hz: float = 200.0
     #: Incremental-encoder counts per motor revolution (quadrature edges).
     encoder_counts_per_rev: int = 8192
     #: Joint velocity: "difference" or "filtered" (see ``VELOCITY_MODES``).
@@ -58,7 +59,6 @@ class HardwareConfig:
     base_pitch_from: str = "imu"
 
     def validate(self, path: str) -> None:
-        require_positive(path, "rate_hz", self.rate_hz)
         counts = self.encoder_counts_per_rev
         if isinstance(counts, bool) or not isinstance(counts, int) or counts < 1:
             raise UserError(f"{path}encoder_counts_per_rev must be a positive integer, "
@@ -80,12 +80,6 @@ class HardwareConfig:
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise UserError(f"{path}seed must be an integer >= 0, got {self.seed}")
 
-    @property
-    def period_s(self) -> float:
-        """T = 1 / rate_hz, the controller tick."""
-        return 1.0 / self.rate_hz
-
-    @property
-    def foot_switch_delay_ticks(self) -> int:
-        """The foot-switch delay in whole ticks (rounded up)."""
-        return math.ceil(self.foot_switch_delay_s * self.rate_hz - 1e-9)
+    def foot_switch_delay_ticks(self, period_s: float) -> int:
+        """The foot-switch delay in whole ticks of ``period_s`` (rounded up)."""
+        return math.ceil(self.foot_switch_delay_s / period_s - 1e-9)

@@ -96,12 +96,14 @@ class Sample:
 class HardwareSensors(LeafSystem):
     """Inputs ``x`` (plant state), ``domain``; outputs ``x_bar``, ``domain``, ``swing_phase``.
 
-    Periodic at ``config.rate_hz``; the outputs are held between ticks (see
-    the module docstring for what each is and when it is sampled).
+    Periodic every ``period_s`` (the prosthesis's one tick); the outputs are
+    held between ticks (see the module docstring for what each is and when it
+    is sampled).
     """
 
     def __init__(self, full: PlanarModel, sub: PlanarModel, gait: Gait, config: HardwareConfig,
-                 params: ProsthesisParams, faults: FaultConfig | None = None):
+                 params: ProsthesisParams, period_s: float,
+                 faults: FaultConfig | None = None):
         super().__init__()
         config.validate("hardware.")
         if config.base_pitch_from == "flat-foot" and not sub.has_joint("prosthesis_ankle"):
@@ -110,7 +112,7 @@ class HardwareSensors(LeafSystem):
         self.full, self.sub, self.config = full, sub, config
         self.faults = faults or FaultConfig()
         self.pns = gait.domain("pns")
-        self.period = config.period_s
+        self.period = period_s
         self.joints = [j for j in PROSTHESIS_JOINTS if sub.has_joint(j)]
         self._q_idx = [full.q_index(j) for j in self.joints]
         self._v_idx = [full.v_index(j) for j in self.joints]
@@ -218,7 +220,7 @@ class HardwareSensors(LeafSystem):
         t = context.get_time()
         x = self.x_port.Eval(context)
         q, v = x[:self.full.nq], x[self.full.nq:]
-        noise = self.noise(round(t * cfg.rate_hz))
+        noise = self.noise(round(t / self.period))
 
         counts, read_t, angles, joint_v = self._read_encoders(
             t, q[self._q_idx] + noise[:nj], v[self._v_idx], last)
@@ -226,7 +228,7 @@ class HardwareSensors(LeafSystem):
         # Foot switch: the oldest of the last (delay + 1) samples.
         plant_domain = int(round(self.domain_port.Eval(context)[0]))
         history = last.switch if last is not None else ()
-        switch = (*history, plant_domain)[-(cfg.foot_switch_delay_ticks + 1):]
+        switch = (*history, plant_domain)[-(cfg.foot_switch_delay_ticks(self.period) + 1):]
         domain = switch[0]
 
         # IMU on the socket, and the swing phase from the full state (see above).

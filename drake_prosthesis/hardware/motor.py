@@ -5,7 +5,10 @@ reduction of 120 (knee) or 175 (ankle); the BeagleBone Black sends a torque
 command to the ELMO motion controllers at 200 Hz. The drive here:
 
 * saturates each joint torque at motor peak × reduction
-  (``ProsthesisParams.knee_torque_limit``, ``ankle_torque_limit``);
+  (``ProsthesisParams.knee_torque_limit``, ``ankle_torque_limit``): the
+  prosthesis's one torque-limit definition (``torque_limits``, also the
+  bound of the ID-CLF-QP, eq. 9) and its one clip (``saturate``, also the
+  prosthesis controller's);
 * optionally delays the command by one controller tick
   (``HardwareConfig.latency_ticks = 1``): a command computed at t_k acts
   on [t_{k+1}, t_{k+2}), held in between (the ZOH);
@@ -27,11 +30,17 @@ from drake_prosthesis.plant.planar_model import PlanarModel
 _AT_LIMIT = 1e-9
 
 
-def motor_torque_limits(params: ProsthesisParams, actuators: list[str]) -> np.ndarray:
-    """u_max per prosthesis actuator: motor peak torque × reduction (§V)."""
+def torque_limits(params: ProsthesisParams, actuators: list[str]) -> np.ndarray:
+    """u_max per prosthesis actuator: motor peak torque × reduction (§V; the
+    ``−u_max ≤ u_s ≤ u_max`` of eq. 9)."""
     limits = {"prosthesis_knee": params.knee_torque_limit,
               "prosthesis_ankle": params.ankle_torque_limit}
     return np.array([limits[a] for a in actuators])
+
+
+def saturate(u: np.ndarray, u_max: np.ndarray) -> np.ndarray:
+    """u clipped to [−u_max, u_max], per actuator."""
+    return np.clip(u, -u_max, u_max)
 
 
 class MotorDrive(LeafSystem):
@@ -39,32 +48,30 @@ class MotorDrive(LeafSystem):
 
     ``u_s`` is the torque at the joints: the saturated command, now
     (``latency_ticks = 0``, a feedthrough) or one tick later
-    (``latency_ticks = 1``, a discrete delay at ``rate_hz`` sampling the
+    (``latency_ticks = 1``, a discrete delay every ``period_s`` sampling the
     command at each tick). ``saturated`` counts, per actuator, the ticks on
     which the applied torque was at the limit, the current tick included.
     """
 
-    def __init__(self, sub: PlanarModel, params: ProsthesisParams, config: HardwareConfig):
+    def __init__(self, sub: PlanarModel, params: ProsthesisParams, config: HardwareConfig,
+                 period_s: float):
         super().__init__()
         config.validate("hardware.")
         self.actuators = sub.actuator_names()
-        self.u_max = motor_torque_limits(params, self.actuators)
+        self.u_max = torque_limits(params, self.actuators)
         self.latency = config.latency_ticks
         n = len(self.actuators)
         self.n = n
         self.command_port = self.DeclareVectorInputPort("u_command", n)
         # Discrete state: [applied torque (latency 1) | saturated-tick counts | started].
         self._state = self.DeclareDiscreteState(np.zeros(2 * n + 1))
-        self.DeclarePeriodicDiscreteUpdateEvent(config.period_s, 0.0, self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._update)
         if self.latency == 0:
             self.DeclareVectorOutputPort("u_s", n, self._u_now)
             self.DeclareVectorOutputPort("saturated", n, self._count_now)
         else:
             self.DeclareVectorOutputPort("u_s", n, self._u_held, {self.xd_ticket()})
             self.DeclareVectorOutputPort("saturated", n, self._count_held, {self.xd_ticket()})
-
-    def saturate(self, u: np.ndarray) -> np.ndarray:
-        return np.clip(u, -self.u_max, self.u_max)
 
     def at_limit(self, u: np.ndarray) -> np.ndarray:
         """1 where |u| reaches the motor's peak, else 0."""
@@ -84,10 +91,10 @@ class MotorDrive(LeafSystem):
         if self.latency == 1 or xd[-1] > 0:
             counts += self.at_limit(u)
         discrete_state.get_mutable_vector(int(self._state)).SetFromVector(
-            np.concatenate([self.saturate(u), counts, [1.0]]))
+            np.concatenate([saturate(u, self.u_max), counts, [1.0]]))
 
     def _u_now(self, context, output: BasicVector) -> None:
-        output.SetFromVector(self.saturate(self.command_port.Eval(context)))
+        output.SetFromVector(saturate(self.command_port.Eval(context), self.u_max))
 
     def _count_now(self, context, output: BasicVector) -> None:
         counts = self._xd(context)[self.n:2 * self.n]

@@ -1,22 +1,27 @@
-"""``build_diagram(config)``: the paper's block diagram as a Drake Diagram.
+"""``build_diagram(config)``: the paper's Fig. 2 as a Drake Diagram.
 
-    human controller ──u_r──► plant ──x──► sensors ──x̄──► force estimator
-          ▲  ▲                 │  F_f         │ x̄, domain       │ 𝓕^avg
-          │  └──────── u_s ────┼──────────────┼───────────┐     ▼
-          │                    │              └──► prosthesis controller
-          └──── x, domain ─────┘                  (ID-CLF-QP, OSQP) ──u_s──► plant
-                               │ q
-                               ▼
-                     plant geometry ─► SceneGraph ─► Meshcat
+    human controller ──u_r──► plant ──x, domain──► Prosthesis ──u_s──► plant
+          ▲      ▲              │                   (sensors → force estimator
+          │      └──── u_s ─────┼──────────────────  → ID-CLF-QP → motor drive)
+          └──── x, domain ──────┤                          ▲
+                                └──► F_f oracle ── F_f ────┘  (id-clf-qp-ff only)
 
-A ``zero-torque`` scenario (passive) replaces both controllers by zero
-sources. Loggers record the plant's outputs and the controller's ticks.
+The plant (eq. 1-3, hybrid), the human (feedback linearization), the
+``Prosthesis`` sub-Diagram (``prosthesis/``), the exact-F_f oracle where
+the prosthesis controller asks for it (``force_source == "oracle"``) and
+the torso push. Then, in ``add_taps_and_loggers``: the evaluation taps
+(the true force, the true subsystem state), the loggers and the geometry
+for SceneGraph/Meshcat. ``detail="loop"`` leaves those out: the block
+diagram of the loop alone. A ``zero-torque`` scenario (passive) replaces
+the human and the prosthesis by zero sources.
+
+Every system has a ``PlanarModel`` of its own (the plant's, the human's,
+the oracle's, each part of the prosthesis's).
 """
 
 from __future__ import annotations
 
 import dataclasses as dc
-from collections.abc import Callable
 
 import numpy as np
 from pydrake.geometry import Box, Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, SceneGraph
@@ -27,29 +32,31 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, VectorLogSink
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
+from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.control.human_controller import HumanController
 from drake_prosthesis.control.interaction_force_oracle import InteractionForceOracle
-from drake_prosthesis.control.prosthesis_controller import ProsthesisController
-from drake_prosthesis.estimation.force_estimator import ForceEstimator
+from drake_prosthesis.control.prosthesis_controller import stance_clf
 from drake_prosthesis.gait.gait_file import DEFAULT_GAIT_FILE, Gait, load_gait
-from drake_prosthesis.hardware.hardware_sensors import HardwareSensors
 from drake_prosthesis.hardware.ideal_sensors import IdealSensors
-from drake_prosthesis.hardware.motor import MotorDrive
 from drake_prosthesis.models.generation import model_path
 from drake_prosthesis.models.model_error import true_plant_params
 from drake_prosthesis.models.params import ModelParams, load_model_params
 from drake_prosthesis.plant.hybrid_plant import HumanProsthesisPlant
 from drake_prosthesis.plant.planar_model import PlanarModel
-from drake_prosthesis.plant.subsystem import ProsthesisSubsystem
+from drake_prosthesis.prosthesis.prosthesis import Prosthesis
+from drake_prosthesis.prosthesis.protocol import ControllerFactory
 from drake_prosthesis.sim.disturbance import PushConfig, TorsoPush
 from drake_prosthesis.sim.force_truth import ForceTruth
+from drake_prosthesis.sim.replay_overlay import ReplayOverlay
 from drake_prosthesis.sim.scenarios import ScenarioConfig
 
+#: "loop": plant, human, prosthesis, oracle, push; "full": and taps, loggers, geometry.
+DETAILS = ("loop", "full")
 LOGGED_PORTS = ("x", "domain", "steps", "F_f", "lambda_g", "constraint_residual")
-#: Controller-side signals, logged at the controller's rate (system, port).
-TICK_PORTS = (("prosthesis_controller", "diagnostics"), ("prosthesis_controller", "u_s"),
-              ("prosthesis_controller", "Jh_T_lambda"), ("prosthesis_controller", "F_used"),
-              ("force_truth", "joint_space_force"))
+#: Signals logged at the prosthesis's rate: log key → (system, port).
+TICK_LOGS = {"diagnostics": ("prosthesis", "diagnostics"), "u_s": ("prosthesis", "u_command"),
+             "Jh_T_lambda": ("prosthesis", "Jh_T_lambda"), "F_used": ("prosthesis", "F_used"),
+             "force_truth.joint_space_force": ("force_truth", "joint_space_force")}
 GROUND_RGBA = np.array([0.55, 0.6, 0.55, 1.0])
 
 
@@ -58,10 +65,159 @@ class BuiltDiagram:
     diagram: Diagram
     plant: HumanProsthesisPlant
     loggers: dict[str, VectorLogSink]
-    scene_graph: SceneGraph
+    scene_graph: SceneGraph | None = None
     visualizer: MeshcatVisualizer | None = None
     gait: Gait | None = None
-    controller: ProsthesisController | None = None
+    prosthesis: Prosthesis | None = None
+
+    @property
+    def controller(self):
+        """The prosthesis controller (inside the Prosthesis), None when passive."""
+        return None if self.prosthesis is None else self.prosthesis.controller
+
+
+def build_diagram(config: ScenarioConfig, meshcat: Meshcat | None = None,
+                  prosthesis_controller_factory: ControllerFactory | None = None,
+                  detail: str = "full") -> BuiltDiagram:
+    """The scenario's diagram: the loop of Fig. 2, then (``detail="full"``) taps,
+    loggers, geometry and Meshcat. ``prosthesis_controller_factory``: a
+    controller of your own (``prosthesis.protocol``) in place of ``ProsthesisController``.
+    """
+    if detail not in DETAILS:
+        raise UserError(f"unknown diagram detail '{detail}' (valid: {', '.join(DETAILS)})")
+    builder = DiagramBuilder()
+    params = load_model_params(config.params_file or None)
+    urdf = model_path(true_plant_params(params, config.model_error), "human_prosthesis",
+                      config.model_config)
+    plant = builder.AddNamedSystem("plant", HumanProsthesisPlant(PlanarModel(urdf), config.plant))
+    built = BuiltDiagram(None, plant, {})
+    if config.controller == "zero-torque":
+        add_zero_torque(builder, plant)
+    else:
+        built.gait = load_gait(config.gait_file or DEFAULT_GAIT_FILE)
+        human = add_human(builder, plant, built.gait, config)
+        built.prosthesis = add_prosthesis(builder, plant, built.gait, config, params,
+                                          prosthesis_controller_factory)
+        for system in (plant, human):
+            builder.Connect(built.prosthesis.GetOutputPort("u_s"), system.GetInputPort("u_s"))
+        if built.prosthesis.force_source == "oracle":
+            add_oracle(builder, plant, built.gait, human, built.prosthesis)
+        if config.push.active:
+            add_push(builder, plant, built.gait, config.push)
+    if detail == "full":
+        add_taps_and_loggers(builder, built, config, meshcat)
+    built.diagram = builder.Build()
+    built.diagram.set_name(f"drake_prosthesis[{config.name}]")
+    return built
+
+
+def add_zero_torque(builder: DiagramBuilder, plant: HumanProsthesisPlant) -> None:
+    for port, names in (("u_r", plant.human_actuators), ("u_s", plant.prosthesis_actuators)):
+        name = "human_controller" if port == "u_r" else "prosthesis_controller"
+        source = builder.AddNamedSystem(name, ConstantVectorSource(np.zeros(len(names))))
+        builder.Connect(source.get_output_port(), plant.GetInputPort(port))
+
+
+def add_human(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: Gait,
+              config: ScenarioConfig) -> HumanController:
+    """The human: u_r from the full state x and the prosthesis torque u_s (§IV)."""
+    human = builder.AddNamedSystem("human_controller", HumanController(
+        plant, gait, config.human, PlanarModel(plant.model.urdf)))
+    for port in ("x", "domain"):
+        builder.Connect(plant.GetOutputPort(port), human.GetInputPort(port))
+    builder.Connect(human.GetOutputPort("u_r"), plant.GetInputPort("u_r"))
+    return human
+
+
+def add_prosthesis(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: Gait,
+                   config: ScenarioConfig, params: ModelParams,
+                   factory: ControllerFactory | None = None) -> Prosthesis:
+    """The Prosthesis, reading the plant's x and domain through its sensors.
+
+    Its prosthesis model is the nominal one (``params``): with model error
+    the plant differs from what the prosthesis was given.
+    """
+    sub_urdf = model_path(params, "prosthesis", config.model_config)
+    prosthesis = builder.AddSystem(Prosthesis(plant.model.urdf, sub_urdf, gait, params.prosthesis,
+                                              config.prosthesis, config.faults, factory))
+    for port in ("x", "domain"):
+        builder.Connect(plant.GetOutputPort(port), prosthesis.GetInputPort(port))
+    return prosthesis
+
+
+def add_oracle(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: Gait,
+               human: HumanController, prosthesis: Prosthesis) -> InteractionForceOracle:
+    """ID-CLF-QP+F_f: F_f of eq. 3 under the full-order feedback-linearizing torque."""
+    n_outputs = len(gait.domain("ps").prosthesis_part().outputs)
+    oracle = builder.AddNamedSystem("interaction_force_oracle", InteractionForceOracle(
+        plant, gait, human, stance_clf(prosthesis.config, n_outputs),
+        PlanarModel(plant.model.urdf)))
+    for port in ("x", "domain"):
+        builder.Connect(plant.GetOutputPort(port), oracle.GetInputPort(port))
+    builder.Connect(oracle.GetOutputPort("F_f"), prosthesis.GetInputPort("F_f"))
+    return oracle
+
+
+def add_push(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: Gait,
+             push: PushConfig) -> TorsoPush:
+    """The torso push, into the plant's ``external_force`` input."""
+    system = builder.AddNamedSystem("torso_push", TorsoPush(PlanarModel(plant.model.urdf),
+                                                            gait, push))
+    for port in ("x", "domain", "steps"):
+        builder.Connect(plant.GetOutputPort(port), system.GetInputPort(port))
+    builder.Connect(system.GetOutputPort("external_force"),
+                    plant.GetInputPort("external_force"))
+    return system
+
+
+def add_taps_and_loggers(builder: DiagramBuilder, built: BuiltDiagram, config: ScenarioConfig,
+                         meshcat: Meshcat | None) -> None:
+    """What the paper's figure does not draw: the true-force tap, the loggers,
+    the geometry for SceneGraph and, with a Meshcat, the visualizer and overlay."""
+    plant = built.plant
+    if built.prosthesis is not None:
+        add_force_truth(builder, plant, built.gait, built.prosthesis)
+    log = _logger(builder)
+    for name in LOGGED_PORTS:
+        built.loggers[name] = log(plant.GetOutputPort(name), f"log_{name}", config.log_period_s)
+    if built.prosthesis is not None:
+        human = builder.GetSubsystemByName("human_controller")
+        built.loggers["human_y"] = log(human.GetOutputPort("y"), "log_human_y",
+                                       config.log_period_s)
+        for key, (system, port) in TICK_LOGS.items():
+            source = builder.GetSubsystemByName(system).GetOutputPort(port)
+            built.loggers[key] = log(source, f"log_{key.split('.')[-1]}",
+                                     config.prosthesis.period_s)
+    built.scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
+    geometry = add_plant_geometry(builder, built.scene_graph, str(plant.model.urdf))
+    builder.Connect(plant.GetOutputPort("q"), geometry.get_input_port())
+    if meshcat is not None:
+        add_meshcat(builder, built, meshcat)
+
+
+def _logger(builder: DiagramBuilder):
+    def log(port, name: str, period_s: float) -> VectorLogSink:
+        logger = LogVectorOutput(port, builder, period_s)
+        logger.set_name(name)
+        return logger
+    return log
+
+
+def add_force_truth(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: Gait,
+                    prosthesis: Prosthesis) -> ForceTruth:
+    """The true joint-space force on the prosthesis at its true state (an
+    evaluation tap, Fig. 4b), read through ideal sensors of its own."""
+    sub_urdf = prosthesis.sub_urdf
+    true_state = builder.AddNamedSystem("true_state", IdealSensors(
+        PlanarModel(plant.model.urdf), PlanarModel(sub_urdf), gait))
+    truth = builder.AddNamedSystem("force_truth", ForceTruth(PlanarModel(sub_urdf)))
+    for port in ("x", "domain"):
+        builder.Connect(plant.GetOutputPort(port), true_state.GetInputPort(port))
+    for port in ("x_bar", "domain"):
+        builder.Connect(true_state.GetOutputPort(port), truth.GetInputPort(port))
+    for port in ("F_f", "lambda_g"):
+        builder.Connect(plant.GetOutputPort(port), truth.GetInputPort(port))
+    return truth
 
 
 def add_plant_geometry(builder: DiagramBuilder, scene_graph: SceneGraph, urdf: str,
@@ -80,164 +236,12 @@ def add_plant_geometry(builder: DiagramBuilder, scene_graph: SceneGraph, urdf: s
     return to_pose
 
 
-def prosthesis_torque_limits(params: ModelParams, sub: PlanarModel) -> np.ndarray:
-    """u_max per prosthesis actuator: motor peak torque times the reduction."""
-    limits = {"prosthesis_knee": params.prosthesis.knee_torque_limit,
-              "prosthesis_ankle": params.prosthesis.ankle_torque_limit}
-    return np.array([limits[a] for a in sub.actuator_names()])
-
-
-def add_zero_torque(builder: DiagramBuilder, plant: HumanProsthesisPlant) -> None:
-    for port, names in (("u_r", plant.human_actuators), ("u_s", plant.prosthesis_actuators)):
-        name = "human_controller" if port == "u_r" else "prosthesis_controller"
-        source = builder.AddNamedSystem(name, ConstantVectorSource(np.zeros(len(names))))
-        builder.Connect(source.get_output_port(), plant.GetInputPort(port))
-
-
-def add_controllers(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: Gait,
-                    params: ModelParams, config: ScenarioConfig,
-                    prosthesis_controller_factory: Callable | None = None,
-                    ) -> ProsthesisController:
-    """Sensors, force estimator, prosthesis controller and human controller (Fig. 2).
-
-    ``prosthesis_controller_factory(subsystem, gait, u_max, config.prosthesis)``
-    (default ``ProsthesisController``) makes the prosthesis controller: a
-    LeafSystem with its ports (inputs ``x_bar``, ``domain``, ``swing_phase``,
-    ``F_hat``, ``F_f``; outputs ``u_s``, ``Jh_T_lambda``, ``F_used``,
-    ``diagnostics``). One without a RES-CLF (a ``clf`` attribute, which the
-    exact-F_f oracle of ``id-clf-qp-ff`` needs) reads the plant's F_f instead.
-    The scenario's controller faults (missed ticks) act on the default
-    controller only; a controller of your own handles its own.
-    """
-    sub_urdf = model_path(params, "prosthesis", config.model_config)
-
-    def full_model() -> PlanarModel:  # a context of its own for each system
-        return PlanarModel(plant.model.urdf)
-
-    def sub_model() -> PlanarModel:
-        return PlanarModel(sub_urdf)
-
-    pc = config.prosthesis
-    ideal = IdealSensors(full_model(), sub_model(), gait)
-    if config.sensors == "hardware":
-        sensors = builder.AddNamedSystem("sensors", HardwareSensors(
-            full_model(), sub_model(), gait, config.hardware, params.prosthesis, config.faults))
-        motor = builder.AddNamedSystem("motor_drive", MotorDrive(sub_model(), params.prosthesis,
-                                                                 config.hardware))
-        # The truth tap reads the true state, not the sensors' estimate.
-        truth_sensors = builder.AddNamedSystem("true_state", ideal)
-    else:
-        sensors = truth_sensors = builder.AddNamedSystem("sensors", ideal)
-        motor = None
-    estimator = builder.AddNamedSystem(
-        "force_estimator", ForceEstimator(sub_model(), pc.period_s, pc.estimator_n))
-    controller_model = sub_model()
-    args = (ProsthesisSubsystem(controller_model), gait,
-            prosthesis_torque_limits(params, controller_model), pc)
-    controller = builder.AddNamedSystem("prosthesis_controller", (
-        prosthesis_controller_factory(*args) if prosthesis_controller_factory
-        else ProsthesisController(*args, faults=config.faults)))
-    human = builder.AddNamedSystem("human_controller",
-                                   HumanController(plant, gait, config.human))
-    truth = builder.AddNamedSystem("force_truth", ForceTruth(sub_model()))
-
-    connect = builder.Connect
-    for s in {sensors, truth_sensors}:
-        connect(plant.GetOutputPort("x"), s.GetInputPort("x"))
-        connect(plant.GetOutputPort("domain"), s.GetInputPort("domain"))
-    for port in ("x_bar", "domain"):
-        connect(sensors.GetOutputPort(port), estimator.GetInputPort(port))
-        connect(sensors.GetOutputPort(port), controller.GetInputPort(port))
-        connect(truth_sensors.GetOutputPort(port), truth.GetInputPort(port))
-    connect(sensors.GetOutputPort("swing_phase"), controller.GetInputPort("swing_phase"))
-    connect(estimator.GetOutputPort("F_hat"), controller.GetInputPort("F_hat"))
-    connect(controller.GetOutputPort("u_s"), estimator.GetInputPort("u_s"))
-    connect(controller.GetOutputPort("Jh_T_lambda"), estimator.GetInputPort("Jh_T_lambda"))
-    # ID-CLF-QP+F_f: F_f of eq. 3 under the full-order feedback-linearizing torque.
-    if hasattr(controller, "clf"):
-        oracle = builder.AddNamedSystem("interaction_force_oracle", InteractionForceOracle(
-            plant, gait, human, controller.clf))
-        connect(plant.GetOutputPort("x"), oracle.GetInputPort("x"))
-        connect(plant.GetOutputPort("domain"), oracle.GetInputPort("domain"))
-        connect(oracle.GetOutputPort("F_f"), controller.GetInputPort("F_f"))
-    else:
-        connect(plant.GetOutputPort("F_f"), controller.GetInputPort("F_f"))
-    applied = controller.GetOutputPort("u_s")
-    if motor is not None:
-        connect(applied, motor.GetInputPort("u_command"))
-        applied = motor.GetOutputPort("u_s")
-    connect(applied, plant.GetInputPort("u_s"))
-    connect(applied, human.GetInputPort("u_s"))
-    connect(plant.GetOutputPort("x"), human.GetInputPort("x"))
-    connect(plant.GetOutputPort("domain"), human.GetInputPort("domain"))
-    connect(human.GetOutputPort("u_r"), plant.GetInputPort("u_r"))
-    for port in ("F_f", "lambda_g"):
-        connect(plant.GetOutputPort(port), truth.GetInputPort(port))
-    return controller
-
-
-def add_push(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: Gait,
-             push: PushConfig) -> TorsoPush:
-    """The torso push, into the plant's ``external_force`` input."""
-    system = builder.AddNamedSystem("torso_push", TorsoPush(PlanarModel(plant.model.urdf),
-                                                            gait, push))
-    for port in ("x", "domain", "steps"):
-        builder.Connect(plant.GetOutputPort(port), system.GetInputPort(port))
-    builder.Connect(system.GetOutputPort("external_force"),
-                    plant.GetInputPort("external_force"))
-    return system
-
-
-def build_diagram(config: ScenarioConfig, meshcat: Meshcat | None = None,
-                  prosthesis_controller_factory: Callable | None = None) -> BuiltDiagram:
-    """The whole scenario: plant, controllers, geometry, loggers (and Meshcat).
-
-    ``prosthesis_controller_factory``: see ``add_controllers`` (a controller of
-    your own in place of ``ProsthesisController``).
-    """
-    builder = DiagramBuilder()
-    params = load_model_params(config.params_file or None)
-    true_params = true_plant_params(params, config.model_error)
-    urdf = model_path(true_params, "human_prosthesis", config.model_config)
-    plant = builder.AddNamedSystem("plant", HumanProsthesisPlant(PlanarModel(urdf), config.plant))
-    gait, controller = None, None
-    if config.controller == "zero-torque":
-        add_zero_torque(builder, plant)
-    else:
-        gait = load_gait(config.gait_file or DEFAULT_GAIT_FILE)
-        controller = add_controllers(builder, plant, gait, params, config,
-                                     prosthesis_controller_factory)
-        if config.push.active:
-            add_push(builder, plant, gait, config.push)
-
-    scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
-    geometry = add_plant_geometry(builder, scene_graph, str(urdf))
-    builder.Connect(plant.GetOutputPort("q"), geometry.get_input_port())
-
-    loggers = {}
-    for name in LOGGED_PORTS:
-        loggers[name] = LogVectorOutput(plant.GetOutputPort(name), builder, config.log_period_s)
-        loggers[name].set_name(f"log_{name}")
-    if controller is not None:
-        human = builder.GetSubsystemByName("human_controller")
-        loggers["human_y"] = LogVectorOutput(human.GetOutputPort("y"), builder,
-                                             config.log_period_s)
-        loggers["human_y"].set_name("log_human_y")
-        for system, port in TICK_PORTS:
-            key = f"{system}.{port}" if system != "prosthesis_controller" else port
-            loggers[key] = LogVectorOutput(builder.GetSubsystemByName(system).GetOutputPort(
-                port), builder, config.prosthesis.period_s)
-            loggers[key].set_name(f"log_{port}")
-
-    visualizer = None
-    if meshcat is not None:
-        visualizer = MeshcatVisualizer.AddToBuilder(
-            builder, scene_graph, meshcat, MeshcatVisualizerParams(publish_period=1 / 60))
-        from drake_prosthesis.viz.replay_overlay import ReplayOverlay
-        overlay = builder.AddNamedSystem("replay_overlay", ReplayOverlay(
-            meshcat, plant.model, plant.feet, publish_period=1 / 60))
-        for name in ("x", "domain", "F_f"):
-            builder.Connect(plant.GetOutputPort(name), overlay.GetInputPort(name))
-    diagram = builder.Build()
-    diagram.set_name(f"drake_prosthesis[{config.name}]")
-    return BuiltDiagram(diagram, plant, loggers, scene_graph, visualizer, gait, controller)
+def add_meshcat(builder: DiagramBuilder, built: BuiltDiagram, meshcat: Meshcat) -> None:
+    """The Meshcat visualizer and the replay overlay (contact marker, F_f arrow)."""
+    plant = built.plant
+    built.visualizer = MeshcatVisualizer.AddToBuilder(
+        builder, built.scene_graph, meshcat, MeshcatVisualizerParams(publish_period=1 / 60))
+    overlay = builder.AddNamedSystem("replay_overlay", ReplayOverlay(
+        meshcat, PlanarModel(plant.model.urdf), plant.feet, publish_period=1 / 60))
+    for name in ("x", "domain", "F_f"):
+        builder.Connect(plant.GetOutputPort(name), overlay.GetInputPort(name))

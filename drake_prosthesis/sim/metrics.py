@@ -1,7 +1,8 @@
 """The paper's claims as numbers, computed from a run's logs (issue: summary keys).
 
 All controller metrics are over the controller's ticks; "stance" is the ps
-domain. ``diagnostics`` rows follow ``prosthesis_controller.Diagnostics``.
+domain. ``diagnostics`` rows are read by field name through the controller's
+public accessor ``diagnostic(rows, name)`` (the columns: ``diagnostics_fields()``).
 """
 
 from __future__ import annotations
@@ -10,8 +11,7 @@ import math
 
 import numpy as np
 
-from drake_prosthesis.control.prosthesis_controller import UNMEASURED_FLAGS
-from drake_prosthesis.control.prosthesis_controller import diagnostic as _field
+from drake_prosthesis.control.prosthesis_controller import UNMEASURED_FLAGS, diagnostic
 from drake_prosthesis.plant.hybrid_plant import PNS, PS
 
 CLF_TOLERANCE = 1e-6
@@ -32,8 +32,8 @@ def closed_loop_clf_fraction(diag: np.ndarray, period_s: float) -> float | None:
     The QP's V̇ is its own prediction from the model; this checks what the
     closed loop actually did, tick to tick (beyond the paper's Fig. 6).
     """
-    V, bound = _field(diag, "V"), _field(diag, "bound")
-    ok = (_field(diag, "qp_solved") > 0) & (np.round(_field(diag, "domain")) == PS)
+    V, bound = diagnostic(diag, "V"), diagnostic(diag, "bound")
+    ok = (diagnostic(diag, "qp_solved") > 0) & (np.round(diagnostic(diag, "domain")) == PS)
     pairs = ok[:-1] & ok[1:]
     if not pairs.any():
         return None
@@ -49,8 +49,8 @@ def stance_recovery(diag: np.ndarray, threshold_rad: float = math.radians(1.0)) 
     error first falls below the threshold (the paper's "recovers from this
     disturbance"); 1 when it never gets there. Empty when no stance starts off.
     """
-    domain = np.round(_field(diag, "domain"))
-    y = np.abs(_field(diag, "y"))
+    domain = np.round(diagnostic(diag, "domain"))
+    y = np.abs(diagnostic(diag, "y"))
     ps = (domain == PS).astype(int)
     edges = np.flatnonzero(np.diff(np.concatenate([[0], ps, [0]])))
     fractions = []
@@ -77,10 +77,10 @@ def fault_metrics(diag: np.ndarray, t_ticks: np.ndarray, u_s: np.ndarray, period
     logger publishes before that instant's update), so an event's time is
     its row's time minus one period.
     """
-    counts = {f"{name}_ticks": int(np.nansum(_field(diag, name)))
+    counts = {f"{name}_ticks": int(np.nansum(diagnostic(diag, name)))
               for name in ("sensor_invalid", "torque_held", "torque_zeroed", "missed_tick")}
     events = sorted((float(t_ticks[i]) - period_s, name) for name in FAULT_EVENTS
-                    for i in np.flatnonzero(_field(diag, name) > 0))
+                    for i in np.flatnonzero(diagnostic(diag, name) > 0))
     return {**counts,
             "torque_nonfinite_ticks": int(np.sum(~np.isfinite(u_s).all(axis=1))),
             "torque_max_abs_nm": float(np.max(np.abs(u_s))) if len(u_s) else 0.0,
@@ -91,7 +91,7 @@ def fault_metrics(diag: np.ndarray, t_ticks: np.ndarray, u_s: np.ndarray, period
 
 def measured_rows(diag: np.ndarray) -> np.ndarray:
     """Ticks on which the controller used a measurement (no NaN reading, not missed)."""
-    flags = np.stack([_field(diag, name) for name in UNMEASURED_FLAGS])
+    flags = np.stack([diagnostic(diag, name) for name in UNMEASURED_FLAGS])
     return ~(flags > 0).any(axis=0)
 
 
@@ -103,20 +103,20 @@ def controller_metrics(logs: dict[str, np.ndarray], steps: int, u_max: np.ndarra
     if len(diag) == 0:
         return {}
     measured = measured_rows(diag)
-    domain = np.round(_field(diag, "domain"))
+    domain = np.round(diagnostic(diag, "domain"))
     stance, swing = (domain == PS) & measured, (domain == PNS) & measured
-    y = _field(diag, "y")
-    solved = _field(diag, "qp_solved") > 0
+    y = diagnostic(diag, "y")
+    solved = diagnostic(diag, "qp_solved") > 0
     clf_ticks = stance & solved
-    vdot, bound = _field(diag, "Vdot"), _field(diag, "bound")
+    vdot, bound = diagnostic(diag, "Vdot"), diagnostic(diag, "bound")
     u_s = logs["u_s"]
-    u_raw = _field(diag, "u_raw")
+    u_raw = diagnostic(diag, "u_raw")
     human = logs.get("human_y", np.zeros((0, len(human_outputs))))
     rms_tracking = {"prosthesis_knee_stance": math.degrees(_rms(y[stance])),
                     "prosthesis_knee_swing": math.degrees(_rms(y[swing]))}
     for i, name in enumerate(human_outputs):
         rms_tracking[name] = math.degrees(_rms(human[:, i])) if len(human) else math.nan
-    solve_us = _field(diag, "qp_solve_us")[solved]
+    solve_us = diagnostic(diag, "qp_solve_us")[solved]
     metrics = {
         "rms_stance_knee_deg": math.degrees(_rms(y[stance])),
         "rms_tracking_deg": rms_tracking,
@@ -124,11 +124,11 @@ def controller_metrics(logs: dict[str, np.ndarray], steps: int, u_max: np.ndarra
         "clf_condition_met_fraction": (
             float(np.mean(vdot[clf_ticks] <= bound[clf_ticks] + CLF_TOLERANCE))
             if clf_ticks.any() else None),
-        "relaxation_max": float(_field(diag, "delta")[solved].max()) if solved.any() else 0.0,
-        "qp_solves": int(solved.sum() + _field(diag, "qp_failed").sum()),
-        "qp_failures": int(_field(diag, "qp_failed").sum()),
+        "relaxation_max": float(diagnostic(diag, "delta")[solved].max()) if solved.any() else 0.0,
+        "qp_solves": int(solved.sum() + diagnostic(diag, "qp_failed").sum()),
+        "qp_failures": int(diagnostic(diag, "qp_failed").sum()),
         "qp_solve_us_median": float(np.median(solve_us)) if len(solve_us) else None,
-        "fallback_ticks": int(_field(diag, "fallback").sum()),
+        "fallback_ticks": int(diagnostic(diag, "fallback").sum()),
         "torque_limit_violations": int(np.sum(np.abs(u_raw) > u_max[0] * (1 + 1e-6))
                                        + np.sum(np.abs(u_s) > u_max * (1 + 1e-9))),
         "stance_ticks": int(stance.sum()),
@@ -138,7 +138,7 @@ def controller_metrics(logs: dict[str, np.ndarray], steps: int, u_max: np.ndarra
     }
     estimated = logs["Jh_T_lambda"] + logs["F_used"]
     true = logs["force_truth.joint_space_force"]
-    used = stance & (_field(diag, "estimate_available") > 0)
+    used = stance & (diagnostic(diag, "estimate_available") > 0)
     if used.any():
         err = estimated[used] - true[used]
         metrics["force_estimate_nrmse"] = _rms(err.ravel()) / _rms(true[used].ravel())

@@ -1,21 +1,27 @@
 """Scenarios: a scenario is a typed config; the named ones are listed here.
 
 A YAML file (``--config FILE``) overrides any field of the named scenario
-it starts from; an unknown key or a bad value is a one-line UserError.
+it starts from; an unknown key or a bad value is a one-line UserError. The
+prosthesis is one ``prosthesis:`` block (``ProsthesisConfig``) with one
+``rate_hz``; the keys that used to sit elsewhere (``sensors``, ``hardware``,
+``hardware.rate_hz``) are named with where they went.
 """
 
 
 import dataclasses as dc
 from pathlib import Path
 
-from drake_prosthesis.common.config_io import load_typed, require_positive
+from pydrake.common.yaml import yaml_load
+
+from drake_prosthesis.common.config_io import load_typed, require_positive, validate_tree
 from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.control.human_controller import HumanControlConfig
-from drake_prosthesis.control.prosthesis_controller import STANCE_LAWS, ProsthesisControlConfig
+from drake_prosthesis.control.prosthesis_controller import STANCE_LAWS
 from drake_prosthesis.hardware.faults import SENSOR_FAULTS, FaultConfig
 from drake_prosthesis.hardware.hardware_config import HardwareConfig
 from drake_prosthesis.models.model_error import ModelError
 from drake_prosthesis.plant.hybrid_plant import PlantConfig
+from drake_prosthesis.prosthesis.config import ProsthesisConfig
 from drake_prosthesis.sim.disturbance import PushConfig
 
 
@@ -60,12 +66,9 @@ class ScenarioConfig:
     controller: str = "zero-torque"
     #: Gait file ("" = models/gait/default.yaml).
     gait_file: str = ""
-    prosthesis: ProsthesisControlConfig = dc.field(default_factory=ProsthesisControlConfig)
+    #: The prosthesis: its laws, its one rate, its sensors and motor drive.
+    prosthesis: ProsthesisConfig = dc.field(default_factory=ProsthesisConfig)
     human: HumanControlConfig = dc.field(default_factory=HumanControlConfig)
-    #: "ideal" (the paper's simulation) or "hardware" (encoders, IMU, foot
-    #: switch, motor drive: the paper's experiment, §V).
-    sensors: str = "ideal"
-    hardware: HardwareConfig = dc.field(default_factory=HardwareConfig)
     #: Model parameter file ("" = the defaults, models/params/default.yaml).
     params_file: str = ""
     #: The true plant against the nominal model the prosthesis controller is
@@ -89,8 +92,6 @@ class ScenarioConfig:
     fall_is_failure: bool = True
 
     def validate(self, path: str) -> None:
-        if self.sensors not in ("ideal", "hardware"):
-            raise UserError(f"{path}sensors must be 'ideal' or 'hardware', got '{self.sensors}'")
         if self.model_config not in ("sim", "full"):
             raise UserError(f"{path}model_config must be 'sim' or 'full'")
         if self.steps < 0:
@@ -98,9 +99,9 @@ class ScenarioConfig:
         require_positive(path, "max_sim_time_s", self.max_sim_time_s)
         require_positive(path, "log_period_s", self.log_period_s)
         sensor_faults = self.faults.of_kinds(SENSOR_FAULTS)
-        if sensor_faults and self.sensors != "hardware":
+        if sensor_faults and self.prosthesis.sensors != "hardware":
             raise UserError(f"{path}faults: '{sensor_faults[0].kind}' is a hardware sensor "
-                            "fault; it needs sensors: hardware")
+                            "fault; it needs prosthesis.sensors: hardware")
 
 
 def _passive() -> ScenarioConfig:
@@ -117,19 +118,18 @@ def _paper_sim() -> ScenarioConfig:
     return ScenarioConfig(
         name="paper-sim", controller="id-clf-qp-fest", steps=20, max_sim_time_s=30.0,
         initial=InitialPose(from_gait=True), log_period_s=1e-3,
-        prosthesis=ProsthesisControlConfig(rate_hz=1000.0, estimator_n=1,
-                                           swing="feedback-linearization"))
+        prosthesis=ProsthesisConfig(rate_hz=1000.0, estimator_n=1,
+                                    swing="feedback-linearization"))
 
 
 def _paper_hardware() -> ScenarioConfig:
     """The paper's experiment (§V): 200 Hz, N = 10, encoders, IMU, motor limits, PD swing."""
     config = _paper_sim()
     config.name = "paper-hardware"
-    config.sensors = "hardware"
-    config.hardware = HardwareConfig(rate_hz=200.0)
     config.log_period_s = 2e-3
-    config.prosthesis = ProsthesisControlConfig(rate_hz=200.0, estimator_n=10, swing="pd",
-                                                swing_force="none")
+    config.prosthesis = ProsthesisConfig(rate_hz=200.0, estimator_n=10, swing="pd",
+                                         swing_force="none", sensors="hardware",
+                                         hardware=HardwareConfig())
     return config
 
 
@@ -149,6 +149,7 @@ def load_scenario(name: str, config_file: Path | str | None = None,
         raise UserError(f"unknown scenario '{name}' (valid: {', '.join(scenario_names())})")
     config = SCENARIOS[name]()
     if config_file:
+        check_moved_keys(config_file)
         config = load_typed(ScenarioConfig, filename=config_file, defaults=config)
     if controller is not None:
         config.controller = controller
@@ -160,6 +161,30 @@ def load_scenario(name: str, config_file: Path | str | None = None,
     if config.controller not in valid:
         raise UserError(f"unknown controller '{config.controller}' for scenario "
                         f"'{config.name}' (valid: {', '.join(valid)})")
-    from drake_prosthesis.common.config_io import validate_tree
     validate_tree(config)
     return config
+
+
+#: Keys of a scenario file that have moved: old dotted path → where it is now.
+MOVED_KEYS = {
+    "hardware.rate_hz": "the prosthesis has one rate for its sensors, estimator, controller "
+                        "and motor drive: write it as 'prosthesis.rate_hz'",
+    "prosthesis.hardware.rate_hz": "the prosthesis has one rate: write it as "
+                                   "'prosthesis.rate_hz'",
+    "sensors": "it is part of the prosthesis now: write it as 'prosthesis.sensors'",
+    "hardware": "it is part of the prosthesis now: write it as 'prosthesis.hardware'",
+}
+
+
+def check_moved_keys(config_file: Path | str) -> None:
+    """A one-line UserError for a key of ``MOVED_KEYS`` in a scenario file."""
+    try:
+        raw = yaml_load(filename=str(config_file))
+    except Exception:  # noqa: BLE001 - unreadable or bad YAML: load_typed names it
+        return
+    for key, hint in MOVED_KEYS.items():
+        node = raw
+        for part in key.split("."):
+            node = node.get(part) if isinstance(node, dict) else None
+        if node is not None:
+            raise UserError(f"{config_file}: '{key}' has moved: {hint}")

@@ -15,6 +15,7 @@ from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.gait.gait_file import Gait
 from drake_prosthesis.plant.hybrid_plant import DOMAINS, PS, HumanProsthesisPlant
 from drake_prosthesis.plant.impact_map import impact_map
+from drake_prosthesis.prosthesis.protocol import ControllerFactory
 from drake_prosthesis.sim.diagram import LOGGED_PORTS, BuiltDiagram, build_diagram
 from drake_prosthesis.sim.metrics import controller_metrics
 from drake_prosthesis.sim.scenarios import InitialPose, ScenarioConfig
@@ -80,37 +81,21 @@ def initial_state(plant: HumanProsthesisPlant, pose: InitialPose
     return q, v, domain
 
 
-def simulate(config: ScenarioConfig, *, html: bool = False, progress: bool = False
+def simulate(config: ScenarioConfig, *, html: bool = False, progress: bool = False,
+             prosthesis_controller_factory: ControllerFactory | None = None
              ) -> SimulationResult:
-    """Runs ``config`` until its step count, its time limit, a fall or Ctrl-C."""
+    """Runs ``config`` until its step count, its time limit, a fall or Ctrl-C.
+
+    ``prosthesis_controller_factory``: a prosthesis controller of your own in
+    place of ``ProsthesisController`` (the protocol: ``prosthesis.protocol``).
+    """
     meshcat = Meshcat() if html else None
-    built = build_diagram(config, meshcat)
-    simulator = Simulator(built.diagram)
+    built = build_diagram(config, meshcat, prosthesis_controller_factory)
+    simulator = _simulator(built, config)
     root = simulator.get_mutable_context()
     plant = built.plant
-    plant_context = plant.GetMyMutableContextFromRoot(root)
-    if config.initial.from_gait:
-        q0, v0, domain = gait_initial_state(plant, built.gait)
-    else:
-        q0, v0, domain = initial_state(plant, config.initial)
-    plant.set_initial_state(plant_context, q0, v0, domain)
-
-    ResetIntegratorFromFlags(simulator, "runge_kutta3", config.integrator.max_step_s)
-    simulator.get_mutable_integrator().set_target_accuracy(config.integrator.accuracy)
-    root.SetAccuracy(config.integrator.accuracy)
     stop = {"reason": "time limit"}
-
-    def monitor(context):
-        h = plant.hybrid(plant.GetMyContextFromRoot(context))
-        if h.fell:
-            stop["reason"] = "fell"
-            return EventStatus.ReachedTermination(plant, "fell")
-        if config.steps and h.steps >= config.steps:
-            stop["reason"] = "steps"
-            return EventStatus.ReachedTermination(plant, "steps completed")
-        return EventStatus.Succeeded()
-
-    simulator.set_monitor(monitor)
+    simulator.set_monitor(_stop_monitor(plant, config.steps, stop))
     if built.visualizer is not None:
         built.visualizer.StartRecording()
     wall0 = time.perf_counter()
@@ -123,18 +108,48 @@ def simulate(config: ScenarioConfig, *, html: bool = False, progress: bool = Fal
         built.visualizer.PublishRecording()
         html_text = meshcat.StaticHtml()
     logs = collect_logs(built, root)
-    summary = summarize(config, plant, plant_context, logs, wall, stop["reason"], interrupted)
+    summary = summarize(config, plant, plant.GetMyContextFromRoot(root), logs, wall,
+                        stop["reason"], interrupted)
     summary["error"] = stop.get("error")
     if config.push.active:
         push = built.diagram.GetSubsystemByName("torso_push")
         t0 = push.start_time(push.GetMyContextFromRoot(root))
         summary["push_start_s"] = t0 if t0 >= 0 else None
     if built.controller is not None:
-        ctrl = built.controller
         summary.update(controller_metrics(
-            logs, summary["steps_completed"], ctrl.u_max, config.prosthesis.period_s,
-            built.gait.domain("ps").human_part().outputs))
+            logs, summary["steps_completed"], built.controller.u_max,
+            config.prosthesis.period_s, built.gait.domain("ps").human_part().outputs))
     return SimulationResult(summary, logs, html_text)
+
+
+def _simulator(built: BuiltDiagram, config: ScenarioConfig) -> Simulator:
+    """A Simulator of the diagram, the plant at its initial state, RK3 set up."""
+    simulator = Simulator(built.diagram)
+    root = simulator.get_mutable_context()
+    plant = built.plant
+    if config.initial.from_gait:
+        q0, v0, domain = gait_initial_state(plant, built.gait)
+    else:
+        q0, v0, domain = initial_state(plant, config.initial)
+    plant.set_initial_state(plant.GetMyMutableContextFromRoot(root), q0, v0, domain)
+    ResetIntegratorFromFlags(simulator, "runge_kutta3", config.integrator.max_step_s)
+    simulator.get_mutable_integrator().set_target_accuracy(config.integrator.accuracy)
+    root.SetAccuracy(config.integrator.accuracy)
+    return simulator
+
+
+def _stop_monitor(plant: HumanProsthesisPlant, steps: int, stop: dict):
+    """The Simulator monitor that ends the run on a fall or after ``steps`` steps."""
+    def monitor(context):
+        h = plant.hybrid(plant.GetMyContextFromRoot(context))
+        if h.fell:
+            stop["reason"] = "fell"
+            return EventStatus.ReachedTermination(plant, "fell")
+        if steps and h.steps >= steps:
+            stop["reason"] = "steps"
+            return EventStatus.ReachedTermination(plant, "steps completed")
+        return EventStatus.Succeeded()
+    return monitor
 
 
 def _advance(simulator: Simulator, t_end: float, stop: dict, progress: bool) -> bool:

@@ -56,7 +56,7 @@ def scenario_for(run: RunConfig, gait_file: str):
     config = load_scenario(run.scenario, run.scenario_config or None, run.controller, run.steps)
     config.params_file = params_file(run.height_m, run.mass_kg)
     config.gait_file = gait_file
-    config.hardware.seed = run.seed
+    config.prosthesis.hardware.seed = run.seed
     if run.max_sim_time_s > 0:
         config.max_sim_time_s = run.max_sim_time_s
     if run.model_error != (1.0, 1.0, 1.0):

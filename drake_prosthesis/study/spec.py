@@ -114,7 +114,7 @@ class StudySpec:
     mass_kg: Axis = dc.field(default_factory=lambda: Axis(min=50.0, max=110.0, count=4))
     controllers: list[str] = dc.field(
         default_factory=lambda: ["pd", "id-clf-qp", "id-clf-qp-fest"])
-    #: Seeds of the hardware noise (``hardware.seed``).
+    #: Seeds of the hardware noise (``prosthesis.hardware.seed``).
     seeds: list[int] = dc.field(default_factory=lambda: [0])
     model_error: ModelErrorAxes = dc.field(default_factory=ModelErrorAxes)
     #: YAML of ``GaitOptions`` fields for the subjects' gait optimizations, "" = the

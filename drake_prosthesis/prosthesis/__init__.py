@@ -1,0 +1,1 @@
+"""The prosthesis as one unit (paper Fig. 2): sensors → force estimator → controller → motor."""

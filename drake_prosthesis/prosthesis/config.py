@@ -1,0 +1,33 @@
+"""``ProsthesisConfig``: the whole prosthesis in one typed config, with one rate.
+
+The fields of ``ProsthesisControlConfig`` (the stance and swing laws, the
+RES-CLF, the QP, the estimator's N of eq. 12, the fault hold) and the
+prosthesis's hardware: which sensors (``ideal``: the paper's simulation,
+§IV; ``hardware``: encoders, IMU, foot switch and motor drive, §V) and their
+``HardwareConfig``. ``rate_hz`` is stated once: the sensors, the force
+estimator, the controller and the motor drive all tick every ``period_s``.
+"""
+
+import dataclasses as dc
+
+from drake_prosthesis.common.errors import UserError
+from drake_prosthesis.control.prosthesis_controller import ProsthesisControlConfig
+from drake_prosthesis.hardware.hardware_config import HardwareConfig
+
+SENSORS = ("ideal", "hardware")
+
+
+@dc.dataclass
+class ProsthesisConfig(ProsthesisControlConfig):
+    """The prosthesis's laws, its one rate, and its sensors and motor drive."""
+
+    #: "ideal" (the paper's simulation) or "hardware" (encoders, IMU, foot
+    #: switch, motor drive: the paper's experiment, §V).
+    sensors: str = "ideal"
+    #: The hardware's settings (used with ``sensors: hardware``).
+    hardware: HardwareConfig = dc.field(default_factory=HardwareConfig)
+
+    def validate(self, path: str) -> None:
+        super().validate(path)
+        if self.sensors not in SENSORS:
+            raise UserError(f"{path}sensors must be 'ideal' or 'hardware', got '{self.sensors}'")
