@@ -2,7 +2,7 @@
 
     drake-prosthesis simulate [--scenario passive] [--summary F.json] [--log F.npz] [--html F.html]
     drake-prosthesis models [--params FILE] [--out DIR]
-    drake-prosthesis diagram [--scenario NAME] [--out DIR]
+    drake-prosthesis diagram [--scenario NAME | --all] [--detail loop|full] [--out DIR]
     drake-prosthesis gait [--data FILE] [--out FILE] [--plot FILE]
     drake-prosthesis figures [--scenario NAME] [--log-dir DIR] [--out DIR] [--steps N]
     drake-prosthesis robustness [--scenario paper-hardware] [--steps 20] [--out DIR]
@@ -54,6 +54,9 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--scenario", default=None, help="scenario (default: passive)")
     d.add_argument("--all", action="store_true",
                    help="regenerate the diagrams of every named scenario (the committed ones)")
+    d.add_argument("--detail", choices=("loop", "full"), default="loop",
+                   help="loop: Fig. 2's loop, the Prosthesis one block (its own file); "
+                        "full: also every tap and logger, written as NAME-full (default: loop)")
     d.add_argument("--out", type=Path, default=REPO / "diagrams")
 
     from drake_prosthesis.experiments.figures_command import add_arguments as add_figures_arguments
@@ -127,8 +130,9 @@ def _diagram(args) -> int:
         raise UserError("diagram: give --scenario NAME or --all, not both")
     for name in scenario_names() if args.all else [args.scenario or "passive"]:
         config = load_scenario(name)
-        built = build_diagram(config)
-        for path in write_block_diagram(built.diagram, args.out, config.name):
+        built = build_diagram(config, detail=args.detail)
+        stem = config.name if args.detail == "loop" else f"{config.name}-full"
+        for path in write_block_diagram(built.diagram, args.out, stem):
             print(path)
     return 0
 

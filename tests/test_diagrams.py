@@ -152,7 +152,7 @@ def current_files() -> dict[str, str]:
     files = {}
     for name in scenario_names():
         try:
-            built = build_diagram(load_scenario(name))
+            built = build_diagram(load_scenario(name), detail="loop")
         except UserError as e:
             pytest.fail(f"scenario '{name}' has no diagram to compare: {e}")
         files.update(block_diagram_files(built.diagram, name))
@@ -196,3 +196,26 @@ def test_diagram_all_with_scenario_is_a_one_line_error(capsys):
     assert main(["diagram", "--all", "--scenario", "passive"]) == 2
     err = capsys.readouterr().err.strip()
     assert "not both" in err and len(err.splitlines()) == 1
+
+
+def test_default_view_is_the_loop_with_the_prosthesis_as_one_block(current_files):
+    """Fig. 2: plant, human, Prosthesis (one block, its parts in a file of their
+    own), the F_f oracle for id-clf-qp-ff; no loggers, no taps."""
+    nodes, edges = _nodes_and_edges(current_files["paper-sim.dot"])
+    assert {"s_plant", "s_human_controller", "s_prosthesis"} <= nodes
+    assert not any(n.startswith(("s_log_", "s_force_truth", "s_scene_graph")) for n in nodes)
+    assert "s_prosthesis:y0->s_plant:u1" in edges            # u_s
+    assert "s_plant:y0->s_prosthesis:u0" in edges            # x, read by its sensors
+    inner, inner_edges = _nodes_and_edges(current_files["paper-sim.prosthesis.dot"])
+    assert {"s_sensors", "s_force_estimator", "s_prosthesis_controller"} <= inner
+    assert "s_force_estimator:y0->s_prosthesis_controller:u3" in inner_edges  # F_hat
+    hardware, _ = _nodes_and_edges(current_files["paper-hardware.prosthesis.dot"])
+    assert "s_motor_drive" in hardware and "s_motor_drive" not in inner
+
+
+def test_full_detail_keeps_every_logger(tmp_path):
+    assert main(["diagram", "--scenario", "paper-sim", "--detail", "full",
+                 "--out", str(tmp_path)]) == 0
+    nodes, _ = _nodes_and_edges((tmp_path / "paper-sim-full.dot").read_text())
+    loggers = {n for n in nodes if n.startswith("s_log_")}
+    assert len(loggers) == 12 and {"s_force_truth", "s_true_state", "s_scene_graph"} <= nodes

@@ -197,13 +197,13 @@ def _rig(full_sim: PlanarModel, sub_sim: PlanarModel, config: HardwareConfig,
     builder.Connect(u_s.get_output_port(), plant.GetInputPort("u_s"))
     hardware = builder.AddSystem(HardwareSensors(
         PlanarModel(full_sim.urdf), PlanarModel(sub_sim.urdf), _gait(), config,
-        ProsthesisParams()))
+        ProsthesisParams(), T))
     ideal = builder.AddSystem(IdealSensors(PlanarModel(full_sim.urdf),
                                            PlanarModel(sub_sim.urdf), _gait()))
     for system in (hardware, ideal):
         builder.Connect(plant.GetOutputPort("x"), system.GetInputPort("x"))
         builder.Connect(plant.GetOutputPort("domain"), system.GetInputPort("domain"))
-    consumer = builder.AddSystem(_Consumer(sub_sim.nq + sub_sim.nv, config.period_s))
+    consumer = builder.AddSystem(_Consumer(sub_sim.nq + sub_sim.nv, T))
     builder.Connect(hardware.GetOutputPort("x_bar"), consumer.get_input_port(0))
     sim = Simulator(builder.Build())
     root = sim.get_mutable_context()
@@ -235,7 +235,7 @@ def _ports(system) -> tuple[list, list]:
 def test_hardware_sensors_have_the_ideal_sensors_ports(request, config):
     full = request.getfixturevalue("full_sim" if config == "sim" else "full")
     sub = request.getfixturevalue("sub_sim" if config == "sim" else "sub_full")
-    hardware = HardwareSensors(full, sub, _gait(), HardwareConfig(), ProsthesisParams())
+    hardware = HardwareSensors(full, sub, _gait(), HardwareConfig(), ProsthesisParams(), T)
     assert _ports(hardware) == _ports(IdealSensors(full, sub, _gait()))
 
 
@@ -331,7 +331,7 @@ def _open_loop(full_sim: PlanarModel, sub_sim: PlanarModel, configs: list[Hardwa
     for config in configs:
         s = builder.AddSystem(HardwareSensors(PlanarModel(full_sim.urdf),
                                               PlanarModel(sub_sim.urdf), _gait(), config,
-                                              ProsthesisParams(), faults))
+                                              ProsthesisParams(), T, faults))
         builder.Connect(x_source.get_output_port(), s.GetInputPort("x"))
         builder.Connect(d_source.get_output_port(), s.GetInputPort("domain"))
         systems.append(s)
@@ -400,7 +400,7 @@ def test_foot_switch_reports_the_domain_late_by_whole_ticks(full_sim, sub_sim):
 def test_flat_foot_needs_an_ankle(full_sim, sub_sim):
     with pytest.raises(UserError, match="base_pitch_from"):
         HardwareSensors(full_sim, sub_sim, _gait(), HardwareConfig(base_pitch_from="flat-foot"),
-                        ProsthesisParams())
+                        ProsthesisParams(), T)
 
 
 # --- MotorDrive -------------------------------------------------------------------------
@@ -421,7 +421,7 @@ class _Commands(LeafSystem):
 def _drive(sub: PlanarModel, config: HardwareConfig, source: LeafSystem):
     builder = DiagramBuilder()
     source = builder.AddSystem(source)
-    drive = builder.AddSystem(MotorDrive(sub, ProsthesisParams(), config))
+    drive = builder.AddSystem(MotorDrive(sub, ProsthesisParams(), config, T))
     builder.Connect(source.get_output_port(0), drive.GetInputPort("u_command"))
     sim = Simulator(builder.Build())
 
@@ -457,20 +457,21 @@ def test_motor_drive_delays_by_exactly_the_latency(sub_sim, latency):
 
 def test_motor_drive_refuses_a_latency_longer_than_a_step(sub_sim):
     with pytest.raises(UserError, match="latency_ticks"):
-        MotorDrive(sub_sim, ProsthesisParams(), HardwareConfig(latency_ticks=2))
+        MotorDrive(sub_sim, ProsthesisParams(), HardwareConfig(latency_ticks=2), T)
 
 
 # --- HardwareConfig ---------------------------------------------------------------------
-def test_default_hardware_config_is_the_papers_200_hz_prosthesis():
+def test_default_hardware_config_is_the_papers_noise_free_prosthesis():
     config = load_typed(HardwareConfig, data="")
     assert config == HardwareConfig()
-    assert (config.rate_hz, config.encoder_counts_per_rev, config.latency_ticks) == (
-        200.0, 8192, 0)
-    assert config.period_s == T and config.foot_switch_delay_ticks == 0
+    assert (config.encoder_counts_per_rev, config.latency_ticks) == (8192, 0)
+    assert config.foot_switch_delay_ticks(T) == 0
+    # The delay rounds up to whole ticks of the prosthesis's one period.
+    assert dc.replace(config, foot_switch_delay_s=0.007).foot_switch_delay_ticks(T) == 2
+    assert dc.replace(config, foot_switch_delay_s=0.010).foot_switch_delay_ticks(T) == 2
 
 
 BAD_CONFIGS = [
-    ("rate_hz", 0.0), ("rate_hz", -200.0), ("rate_hz", float("nan")),
     ("encoder_counts_per_rev", 0), ("encoder_counts_per_rev", -8192),
     ("encoder_counts_per_rev", 8192.5),
     ("latency_ticks", 2), ("latency_ticks", -1),
@@ -489,7 +490,7 @@ def test_unphysical_hardware_config_is_a_one_line_error_naming_the_field(field, 
     assert f"hardware.{field}" in message and "\n" not in message
 
 
-@pytest.mark.parametrize("text, field", [("rate_hz: 0", "rate_hz"),
+@pytest.mark.parametrize("text, field", [("rate_hz: 200", "rate_hz"),
                                          ("encoder_counts_per_rev: -4096",
                                           "encoder_counts_per_rev"),
                                          ("latency_ticks: 3", "latency_ticks"),

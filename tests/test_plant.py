@@ -134,8 +134,9 @@ def test_scenario_config_file_with_unknown_key_is_exit_2(tmp_path, capsys):
 
 
 def test_diagram_cli_writes_dot(tmp_path):
-    assert main(["diagram", "--scenario", "passive", "--out", str(tmp_path)]) == 0
-    dot = (tmp_path / "passive.dot").read_text()
+    assert main(["diagram", "--scenario", "passive", "--detail", "full",
+                 "--out", str(tmp_path)]) == 0
+    dot = (tmp_path / "passive-full.dot").read_text()
     for name in ("plant", "human_controller", "prosthesis_controller", "scene_graph",
                  "u_r", "u_s", "F_f", "lambda_g"):
         assert name in dot
@@ -147,9 +148,9 @@ def test_same_config_gives_identical_logs():
     from drake_prosthesis.hardware.faults import Fault
     config = load_scenario("paper-hardware", controller="id-clf-qp-fest", steps=1)
     config.max_sim_time_s = 0.3
-    config.hardware.encoder_noise_rad = 1e-3
-    config.hardware.imu_pitch_noise_rad = 1e-3
-    config.hardware.seed = 7
+    config.prosthesis.hardware.encoder_noise_rad = 1e-3
+    config.prosthesis.hardware.imu_pitch_noise_rad = 1e-3
+    config.prosthesis.hardware.seed = 7
     config.faults.events = [Fault("encoder-dropped", 0.1, 0.01)]
     from drake_prosthesis.control.prosthesis_controller import Diagnostics
     timing = Diagnostics._fields.index("qp_solve_us")  # wall-clock, not state
@@ -162,6 +163,6 @@ def test_same_config_gives_identical_logs():
     a, b = logs(simulate(config)), logs(simulate(config))
     for key in a:
         assert np.array_equal(a[key], b[key]), key
-    config.hardware.seed = 8
+    config.prosthesis.hardware.seed = 8
     c = logs(simulate(config))
     assert not np.array_equal(a["diagnostics"], c["diagnostics"])

@@ -157,7 +157,7 @@ def test_run_config_sets_subject_seed_and_model_error(tmp_path):
     assert [r.model_error for r in runs] == [(1.0, 1.0, 1.0), (1.2, 1.0, 1.0)]
     config = scenario_for(runs[1], "gait.yaml")
     assert config.model_error.prosthesis_mass_scale == 1.2
-    assert (config.hardware.seed, config.gait_file, config.steps) == (3, "gait.yaml", 20)
+    assert (config.prosthesis.hardware.seed, config.gait_file, config.steps) == (3, "gait.yaml", 20)
     subject = load_model_params(config.params_file).subject
     assert (subject.height_m, subject.mass_kg) == (1.6, 60.0)
 
