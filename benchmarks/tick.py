@@ -23,12 +23,12 @@ from drake_prosthesis.control.id_clf_qp import IDCLFQP, QPResult
 from drake_prosthesis.control.prosthesis_controller import Diagnostics, ProsthesisController
 from drake_prosthesis.estimation.force_estimator import residual_dynamics
 from drake_prosthesis.gait.gait_file import DEFAULT_GAIT_FILE, DomainGait, load_gait
+from drake_prosthesis.hardware.motor import torque_limits
 from drake_prosthesis.models.generation import model_path
 from drake_prosthesis.models.params import load_model_params
 from drake_prosthesis.plant.hybrid_plant import PS
 from drake_prosthesis.plant.planar_model import PlanarModel
 from drake_prosthesis.plant.subsystem import ProsthesisSubsystem, subsystem_state_from_full
-from drake_prosthesis.sim.diagram import prosthesis_torque_limits
 from drake_prosthesis.sim.scenarios import load_scenario
 from drake_prosthesis.sim.simulation import simulate
 
@@ -123,7 +123,7 @@ def setup(steps: float = 1.0, max_states: int = 200) -> TickSetup:
     estimators = {k: PlanarModel(urdf) for k in ("update", "rebuild", "residual")}
     sub = PlanarModel(urdf)
     gait = load_gait(config.gait_file or DEFAULT_GAIT_FILE)
-    u_max = prosthesis_torque_limits(params, sub)
+    u_max = torque_limits(params.prosthesis, sub.actuator_names())
     controller = ProsthesisController(ProsthesisSubsystem(sub), gait, u_max, config.prosthesis)
     qp = controller.qp
     rebuilt = RebuiltIDCLFQP(ProsthesisSubsystem(PlanarModel(urdf)), controller.clf, u_max,

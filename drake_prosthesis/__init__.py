@@ -14,6 +14,7 @@ A prosthesis controller of your own implements ``ProsthesisControllerProtocol``
 """
 
 from drake_prosthesis.common.errors import UserError
+from drake_prosthesis.common.report import format_summary
 from drake_prosthesis.control.human_controller import HumanControlConfig
 from drake_prosthesis.control.prosthesis_controller import (
     FORCE_SOURCES,
@@ -39,6 +40,6 @@ __all__ = [
     "FaultConfig", "HardwareConfig", "HumanControlConfig", "PlantConfig", "Prosthesis",
     "ProsthesisConfig", "ProsthesisControlConfig", "ProsthesisController",
     "ProsthesisControllerProtocol", "PushConfig", "ScenarioConfig", "SimulationResult",
-    "UserError", "build_diagram", "diagnostic", "diagnostics_fields", "load_scenario",
-    "scenario_names", "simulate",
+    "UserError", "build_diagram", "diagnostic", "diagnostics_fields", "format_summary",
+    "load_scenario", "scenario_names", "simulate",
 ]

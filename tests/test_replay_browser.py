@@ -20,9 +20,9 @@ from drake_prosthesis.cli import main
 from drake_prosthesis.plant.hybrid_plant import PNS, PS
 from drake_prosthesis.plant.planar_model import PlanarModel
 from drake_prosthesis.sim.diagram import build_diagram
+from drake_prosthesis.sim.replay_overlay import ArrowStyle
 from drake_prosthesis.sim.scenarios import InitialPose, load_scenario
 from drake_prosthesis.sim.simulation import initial_state
-from drake_prosthesis.sim.replay_overlay import ArrowStyle
 from tools.screenshots import (
     HeadlessChromium,
     find_chromium,

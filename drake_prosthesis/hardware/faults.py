@@ -18,7 +18,7 @@ tick). The kinds and who sees them:
   simulation, for testing what a failed run leaves behind, not a fault the
   controller can handle).
 
-The sensor kinds need the hardware sensors (``sensors: hardware``). What the
+The sensor kinds need the hardware sensors (``prosthesis.sensors: hardware``). What the
 prosthesis controller does about each is in ``prosthesis_controller``: a
 non-finite x̄ holds the last torque for ``fault_hold_s``, then commands zero.
 """

@@ -105,10 +105,10 @@ class HardwareSensors(LeafSystem):
                  params: ProsthesisParams, period_s: float,
                  faults: FaultConfig | None = None):
         super().__init__()
-        config.validate("hardware.")
+        config.validate("prosthesis.hardware.")
         if config.base_pitch_from == "flat-foot" and not sub.has_joint("prosthesis_ankle"):
-            raise UserError("hardware.base_pitch_from 'flat-foot' needs an ankle joint; this "
-                            "prosthesis model has none (use 'imu')")
+            raise UserError("prosthesis.hardware.base_pitch_from 'flat-foot' needs an ankle "
+                            "joint; this prosthesis model has none (use 'imu')")
         self.full, self.sub, self.config = full, sub, config
         self.faults = faults or FaultConfig()
         self.pns = gait.domain("pns")

@@ -56,7 +56,7 @@ class MotorDrive(LeafSystem):
     def __init__(self, sub: PlanarModel, params: ProsthesisParams, config: HardwareConfig,
                  period_s: float):
         super().__init__()
-        config.validate("hardware.")
+        config.validate("prosthesis.hardware.")
         self.actuators = sub.actuator_names()
         self.u_max = torque_limits(params, self.actuators)
         self.latency = config.latency_ticks
