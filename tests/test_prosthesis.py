@@ -50,6 +50,7 @@ def test_the_f_f_source_follows_the_laws_declared_need(scenario, law, oracle):
     # What the prosthesis may see: the plant's state and domain through its
     # sensors, the exact F_f only when its law asks for it.
     assert _ports(built.prosthesis, "in") == ["x", "domain"] + (["F_f"] if oracle else [])
+    assert ("F_f" in _ports(built.controller, "in")) == oracle
     assert _ports(built.prosthesis, "out")[0] == "u_s"
 
 

@@ -185,7 +185,7 @@ class ProsthesisController(LeafSystem):
     """Stance and swing laws of the prosthesis, updated every ``period_s``.
 
     Inputs: ``x_bar`` (q̄, q̄̇), ``domain``, ``swing_phase`` (τ, τ̇ in pns),
-    ``F_hat`` (𝓕^avg), ``F_f`` (exact; read only when ``force_source`` is
+    ``F_hat`` (𝓕^avg), ``F_f`` (exact; declared only when ``force_source`` is
     "oracle"). Outputs (held): ``u_s``, ``Jh_T_lambda`` (J̄_hᵀ λ̄_h of the last
     QP, for the estimator), ``F_used`` and ``diagnostics`` (a ``Diagnostics``
     vector). The ``ProsthesisControllerProtocol`` of ``prosthesis/`` is this
@@ -213,7 +213,9 @@ class ProsthesisController(LeafSystem):
         self.domain_port = self.DeclareVectorInputPort("domain", 1)
         self.phase_port = self.DeclareVectorInputPort("swing_phase", 2)
         self.F_hat_port = self.DeclareVectorInputPort("F_hat", nv)
-        self.F_f_port = self.DeclareVectorInputPort("F_f", 3)
+        # The exact F_f only for a law that needs it: what it cannot see has no port.
+        self.F_f_port = (self.DeclareVectorInputPort("F_f", 3)
+                         if self.force_source == "oracle" else None)
         self._n_diag = len(diagnostics_fields())
         self._declare_held_state()
 
