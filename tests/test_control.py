@@ -6,11 +6,16 @@ import numpy as np
 import pytest
 
 from conftest import random_state
+from drake_prosthesis.control.human_controller import HumanControlConfig, HumanController
 from drake_prosthesis.control.id_clf_qp import IDCLFQP, QPWeights
 from drake_prosthesis.control.res_clf import RESCLF
-from drake_prosthesis.gait.gait_file import DomainGait
+from drake_prosthesis.gait.gait_file import DomainGait, load_gait
 from drake_prosthesis.gait.outputs import output_terms
 from drake_prosthesis.gait.phase_variable import stance_leg_angle
+from drake_prosthesis.models.names import PS
+from drake_prosthesis.plant.dynamics import solve_constrained
+from drake_prosthesis.plant.hybrid_plant import HumanProsthesisPlant
+from drake_prosthesis.plant.planar_model import PlanarModel
 from drake_prosthesis.plant.subsystem import ProsthesisSubsystem
 
 
@@ -32,8 +37,7 @@ def test_res_clf_care_residual_and_eq6_bounds(n, eps):
 
 def _stance_gait(model, q, v, seed) -> DomainGait:
     """Bézier knee outputs around the current state, θ± bracketing the current θ."""
-    model.set_state(q, v)
-    theta = stance_leg_angle(model, "prosthesis_sole", v)[0]
+    theta = stance_leg_angle(model, q, v, "prosthesis_sole")[0]
     rng = np.random.default_rng(seed)
     knee = q[model.q_index("prosthesis_knee")]
     return DomainGait(name="ps", stance_foot="prosthesis_sole", theta_plus=theta - 0.3,
@@ -44,11 +48,10 @@ def _stance_gait(model, q, v, seed) -> DomainGait:
 def _feedback_linearizing_torque(sub, q, v, gait, force, clf):
     """Eq. 7 with the stance constraint hard: u_s so that ÿ = ν_pd (independent of the QP)."""
     m = sub.model
-    out = output_terms(m, q, v, gait.outputs, gait.alpha, gait.stance_foot, gait.theta_plus,
-                       gait.theta_minus)
-    D, H, B = m.mass_matrix(), m.bias(), m.B
-    J = m.point_jacobian("prosthesis_sole")
-    b = m.point_bias_acceleration("prosthesis_sole")
+    out = output_terms(m, q, v, gait)
+    D, H, B = m.mass_matrix(q), m.bias(q, v), m.B
+    J = m.point_jacobian(q, "prosthesis_sole")
+    b = m.point_bias_acceleration(q, v, "prosthesis_sole")
     n, k = m.nv, 2
     Kinv = np.linalg.inv(np.block([[D, -J.T], [J, np.zeros((k, k))]]))
     M1, M2 = Kinv[:n, :n], Kinv[:n, n:]
@@ -91,24 +94,18 @@ def test_qp_respects_torque_limits_with_relaxation(sub_sim):
 
 def test_human_feedback_linearization_gives_the_commanded_output_acceleration(full_sim):
     """Under u_r of the human controller (and any u_s), ÿ_human = −K_p y − K_d ẏ."""
-    from drake_prosthesis.control.human_controller import HumanControlConfig, HumanController
-    from drake_prosthesis.gait.gait_file import load_gait
-    from drake_prosthesis.plant.dynamics import solve_constrained
-    from drake_prosthesis.plant.hybrid_plant import PS, HumanProsthesisPlant
-
     plant = HumanProsthesisPlant(full_sim)
     gait = load_gait()
-    human = HumanController(plant, gait, HumanControlConfig())
+    human = HumanController(PlanarModel(full_sim.urdf), plant.constraints_per_domain(), gait,
+                            HumanControlConfig())
     g = gait.domain("ps").human_part()
     for seed in range(3):
         q, v = random_state(full_sim, seed)
         u_s = np.array([17.0])
         u_r, y = human.torque(q, v, u_s, PS)
         u = plant.torque_vector(u_r, u_s)
-        full_sim.set_state(q, v)
-        anchor = full_sim.point_position("prosthesis_sole")
+        anchor = full_sim.point_position(q, "prosthesis_sole")
         sol = solve_constrained(full_sim, plant.constraints(PS, anchor), q, v, u)
-        out = output_terms(full_sim, q, v, g.outputs, g.alpha, g.stance_foot, g.theta_plus,
-                           g.theta_minus)
+        out = output_terms(full_sim, q, v, g)
         nu = -400.0 * out.y - 40.0 * out.y_dot
         assert np.allclose(out.J @ sol.vdot + out.Jdot_v, nu, atol=1e-6)

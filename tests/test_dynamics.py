@@ -6,12 +6,18 @@ import numpy as np
 import pytest
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import JacobianWrtVariable
 
 from conftest import random_state
 from drake_prosthesis.models.generation import generate_urdf
 from drake_prosthesis.models.params import ModelParams
 from drake_prosthesis.plant.constraints import InterfaceConstraint, JointLock, PointContact
-from drake_prosthesis.plant.dynamics import constraint_force_eq3, dynamics_terms, solve_constrained
+from drake_prosthesis.plant.dynamics import (
+    affine_in_torque,
+    constraint_force_eq3,
+    dynamics_terms,
+    solve_constrained,
+)
 from drake_prosthesis.plant.impact_map import impact_map
 from drake_prosthesis.plant.subsystem import (
     ProsthesisSubsystem,
@@ -22,8 +28,7 @@ G = np.array([0.0, -9.81])
 
 
 def _stance(model, q, v, foot="prosthesis_sole"):
-    model.set_state(q, v)
-    return [InterfaceConstraint(), PointContact(foot, tuple(model.point_position(foot)))]
+    return [InterfaceConstraint(), PointContact(foot, tuple(model.point_position(q, foot)))]
 
 
 @pytest.mark.parametrize("seed", range(5))
@@ -103,10 +108,9 @@ def test_F_f_matches_newton_euler_over_the_prosthesis_in_stance(full_sim, seed):
     q, v = random_state(full_sim, seed)
     u = np.random.default_rng(seed).normal(scale=30, size=full_sim.B.shape[1])
     sol = solve_constrained(full_sim, _stance(full_sim, q, v), q, v, u)
-    plant, ctx = full_sim.plant, full_sim.context
-    full_sim.set_state(q, v)
+    plant, ctx = full_sim.plant, full_sim.context_at(q, v)
     accels = plant.CalcSpatialAccelerationsFromVdot(ctx, sol.vdot)
-    socket = full_sim.point_position("prosthesis_thigh")
+    socket = full_sim.point_position(q, "prosthesis_thigh")
     force, moment = np.zeros(2), 0.0
     for name in PROSTHESIS_BODIES:
         body = plant.GetBodyByName(name)
@@ -128,11 +132,11 @@ def test_F_f_matches_newton_euler_over_the_prosthesis_in_stance(full_sim, seed):
     # External: F_f at the socket (socket frame → world), λ_g at the sole, the knee
     # motor torque is internal to the prosthesis.
     F_f = sol.multiplier("F_f")
-    c, s_ = np.cos(full_sim.frame_pitch("prosthesis_thigh")), np.sin(
-        full_sim.frame_pitch("prosthesis_thigh"))
+    pitch = full_sim.frame_pitch(q, "prosthesis_thigh")
+    c, s_ = np.cos(pitch), np.sin(pitch)
     R = np.array([[c, s_], [-s_, c]])  # pitch about +y in (x, z)
     lam_g = sol.multiplier("lambda_g")
-    sole = full_sim.point_position("prosthesis_sole") - socket
+    sole = full_sim.point_position(q, "prosthesis_sole") - socket
     assert np.allclose(force, R @ F_f[:2] + lam_g, atol=1e-8)
     ext_moment = F_f[2] + (sole[1] * lam_g[0] - sole[0] * lam_g[1])
     assert moment == pytest.approx(ext_moment, abs=1e-8)
@@ -141,22 +145,20 @@ def test_F_f_matches_newton_euler_over_the_prosthesis_in_stance(full_sim, seed):
 @pytest.mark.parametrize("seed", range(6))
 def test_impact_map_stops_the_foot_conserves_momentum_and_loses_energy(full_sim, seed):
     q, v = random_state(full_sim, seed)
-    full_sim.set_state(q, v)
     foot = "left_sole"
-    anchor = full_sim.point_position(foot)
+    anchor = full_sim.point_position(q, foot)
     cons = [InterfaceConstraint(), PointContact(foot, tuple(anchor))]
-    L_before = full_sim.spatial_momentum_about(anchor)[0]
-    ke_before = full_sim.kinetic_energy()
-    result = impact_map(full_sim, cons, q, v)
-    full_sim.set_state(q, result.v_plus)
-    assert np.abs(full_sim.point_velocity(foot)).max() < 1e-10
-    assert full_sim.spatial_momentum_about(anchor)[0] == pytest.approx(L_before, abs=1e-9)
-    assert full_sim.kinetic_energy() <= ke_before + 1e-12
+    L_before = full_sim.spatial_momentum_about(q, v, anchor)[0]
+    ke_before = full_sim.kinetic_energy(q, v)
+    v_plus = impact_map(full_sim, cons, q, v).v_plus
+    assert np.abs(full_sim.point_velocity(q, v_plus, foot)).max() < 1e-10
+    assert full_sim.spatial_momentum_about(q, v_plus, anchor)[0] == pytest.approx(L_before,
+                                                                                  abs=1e-9)
+    assert full_sim.kinetic_energy(q, v_plus) <= ke_before + 1e-12
 
 
 @pytest.mark.parametrize("seed", range(3))
 def test_affine_response_matches_the_constrained_solution(full_sim, seed):
-    from drake_prosthesis.plant.dynamics import affine_in_torque
     q, v = random_state(full_sim, seed)
     u = np.random.default_rng(seed).normal(scale=30, size=full_sim.B.shape[1])
     cons = _stance(full_sim, q, v)
@@ -166,24 +168,40 @@ def test_affine_response_matches_the_constrained_solution(full_sim, seed):
     assert np.allclose(r.L @ u + r.l, sol.lam, atol=1e-7)
 
 
-def test_memoized_terms_follow_the_state_and_are_read_only(full_sim):
-    """PlanarModel's per-state memo: the same numbers as Drake at each state, recomputed
-    after set_state, and not writable by a caller."""
-    from pydrake.multibody.tree import JacobianWrtVariable
-    plant, ctx = full_sim.plant, full_sim.context
-    for seed in range(2):
-        q, v = random_state(full_sim, seed)
-        full_sim.set_state(q, v)
-        D = full_sim.mass_matrix()
-        np.testing.assert_array_equal(D, plant.CalcMassMatrix(ctx))
-        p, J, Jdot_v = full_sim.point_kinematics("prosthesis_sole")
-        frame = plant.GetFrameByName("prosthesis_sole")
-        J_drake = plant.CalcJacobianTranslationalVelocity(
-            ctx, JacobianWrtVariable.kV, frame, np.zeros(3), plant.world_frame(),
-            plant.world_frame())
-        np.testing.assert_array_equal(J, J_drake[[0, 2]])
-        np.testing.assert_array_equal(full_sim.point_position("prosthesis_sole"), p)
-        with pytest.raises(ValueError):
-            D[0, 0] = 0.0
-        with pytest.raises(ValueError):
-            J[0, 0] = 0.0
+def _drake_terms(plant, q, v, frame: str):
+    """D, H, J_xz, J̇ q̇_xz of ``frame``'s origin from a fresh context of ``plant``."""
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositions(ctx, q)
+    plant.SetVelocities(ctx, v)
+    F, W = plant.GetFrameByName(frame), plant.world_frame()
+    J = plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, F, np.zeros(3), W, W)
+    a = plant.CalcBiasTranslationalAcceleration(ctx, JacobianWrtVariable.kV, F, np.zeros(3), W,
+                                                W)
+    H = plant.CalcBiasTerm(ctx) - plant.CalcGravityGeneralizedForces(ctx)
+    return plant.CalcMassMatrix(ctx), H, J[[0, 2]], a[[0, 2], 0]
+
+
+def test_memoized_terms_follow_the_state_given_and_are_read_only(full_sim):
+    """PlanarModel's per-state memo: each query gives Drake's numbers at the state it is
+    given, whatever was asked before (at another q, or at the same q with another q̇),
+    and what it returns cannot be written by a caller."""
+    frame = "prosthesis_sole"
+    (q1, v1), (q2, v2) = random_state(full_sim, 0), random_state(full_sim, 1)
+    # Interleaved: a new q, the same q with a new q̇, then back to the first state.
+    for q, v in ((q1, v1), (q2, v2), (q2, v1), (q1, v1), (q1, v2)):
+        D_ref, H_ref, J_ref, a_ref = _drake_terms(full_sim.plant, q, v, frame)
+        np.testing.assert_array_equal(full_sim.bias(q, v), H_ref)
+        np.testing.assert_array_equal(full_sim.mass_matrix(q), D_ref)
+        p, J, Jdot_v = full_sim.point_kinematics(q, v, frame)
+        np.testing.assert_array_equal(J, J_ref)
+        np.testing.assert_array_equal(Jdot_v, a_ref)
+        np.testing.assert_array_equal(full_sim.point_position(q, frame), p)
+        np.testing.assert_array_equal(full_sim.point_velocity(q, v, frame), J_ref @ v)
+    D = full_sim.mass_matrix(q1)
+    assert full_sim.mass_matrix(q1.copy()) is D        # the same q: computed once
+    full_sim.bias(q1, v2)
+    assert full_sim.mass_matrix(q1) is D               # a new q̇ keeps what depends on q
+    with pytest.raises(ValueError):
+        D[0, 0] = 0.0
+    with pytest.raises(ValueError):
+        J[0, 0] = 0.0

@@ -30,8 +30,7 @@ class _HeldContactTerm(LeafSystem):
 
     def _update(self, context, state):
         x = self.xb.Eval(context)
-        self.sub.set_state(x[:self.sub.nq], x[self.sub.nq:])
-        J = self.sub.point_jacobian("prosthesis_sole")
+        J = self.sub.point_jacobian(x[:self.sub.nq], "prosthesis_sole")
         state.get_mutable_vector(0).SetFromVector(J.T @ self.lam.Eval(context))
 
 

@@ -166,13 +166,12 @@ def test_pinned_models_are_the_full_model_with_a_stance_pin(full_sim, pinned):
             q, v = rng.normal(scale=0.4, size=5), rng.normal(size=5)
             anchor = (rng.normal(), 0.0)
             qf, vf = pm.to_full(names, q, v, anchor)
-            full_sim.set_state(qf, vf)
             for f in frames:
-                assert np.allclose(full_sim.point_position(f), pm.point(q, f) + anchor,
+                assert np.allclose(full_sim.point_position(qf, f), pm.point(q, f) + anchor,
                                    atol=1e-12)
-                assert np.allclose(full_sim.point_velocity(f), pm.point_jacobian(q, f) @ v,
-                                   atol=1e-12)
-            assert np.allclose(full_sim.point_velocity(pm.stance_sole), 0.0, atol=1e-12)
+                assert np.allclose(full_sim.point_velocity(qf, vf, f),
+                                   pm.point_jacobian(q, f) @ v, atol=1e-12)
+            assert np.allclose(full_sim.point_velocity(qf, vf, pm.stance_sole), 0.0, atol=1e-12)
             for j in ("socket_x", "socket_z", "socket_pitch"):
                 assert qf[full_sim.q_index(j)] == 0.0 and vf[full_sim.v_index(j)] == 0.0
             q2, v2 = pm.from_full(full_sim, qf, vf)
@@ -224,8 +223,7 @@ def test_impact_constraint_is_the_full_models_impact_map(full_sim, problem):
     q = problem.prog.GetInitialGuess(a.q(a.n - 1))
     v = rng.normal(size=5)
     qf, vf = a.model.to_full(names, q, v)
-    full_sim.set_state(qf, vf)
-    new = full_sim.point_position(b.spec.stance_sole)
+    new = full_sim.point_position(qf, b.spec.stance_sole)
     res = impact_map(full_sim, [InterfaceConstraint(), PointContact(b.spec.stance_sole,
                                                                     tuple(new))], qf, vf)
     qb, vb = b.model.from_full(full_sim, qf, res.v_plus)
@@ -297,12 +295,11 @@ def test_gait_file_contract(full_sim, csv_run):
             assert d.outputs == list(OUTPUTS) and d.alpha.shape[1] >= 6   # degree >= 5
             assert d.theta_minus > d.theta_plus and d.duration_s > 0
             q, v = np.array(d.guard_q), np.array(d.guard_v)
-            full_sim.set_state(q, v)
             swing = "left_sole" if d.name == "ps" else "prosthesis_sole"
-            step = full_sim.point_position(swing) - full_sim.point_position(d.stance_foot)
+            step = full_sim.point_position(q, swing) - full_sim.point_position(q, d.stance_foot)
             assert abs(step[1]) < TOL and step[0] > 0.15          # the guard
-            assert full_sim.point_velocity(swing)[1] < 0.0         # striking
-            assert np.abs(full_sim.point_velocity(d.stance_foot)).max() < TOL
+            assert full_sim.point_velocity(q, v, swing)[1] < 0.0   # striking
+            assert np.abs(full_sim.point_velocity(q, v, d.stance_foot)).max() < TOL
             for j in ("socket_x", "socket_z", "socket_pitch"):
                 assert abs(q[full_sim.q_index(j)]) < TOL
             y, y_dot = outputs_on_curve(full_sim, q, v, d)
@@ -317,19 +314,18 @@ def test_impact_invariance_through_both_impacts(full_sim, csv_run):
         for a, b in ((0, 1), (1, 0)):
             da, db = gait.domains[a], gait.domains[b]
             q, v = np.array(da.guard_q), np.array(da.guard_v)
-            full_sim.set_state(q, v)
-            anchor = tuple(full_sim.point_position(db.stance_foot))
+            anchor = tuple(full_sim.point_position(q, db.stance_foot))
             res = impact_map(full_sim, [InterfaceConstraint(), PointContact(db.stance_foot,
                                                                             anchor)], q, v)
-            ph = phase(full_sim, db.stance_foot, db.theta_plus, db.theta_minus, res.v_plus)
+            ph = phase(full_sim, q, res.v_plus, db.stance_foot, db.theta_plus, db.theta_minus)
             assert abs(ph.tau) < TOL and ph.tau_dot > 0
             y, y_dot = outputs_on_curve(full_sim, q, res.v_plus, db)
             assert np.abs(y).max() < TOL and np.abs(y_dot).max() < TOL, what
             lam = res.impulse[res.rows["lambda_g"]]
             assert lam[1] > 0 and abs(lam[0]) <= 0.6 * lam[1]
-            full_sim.set_state(q, res.v_plus)
             old_stance = da.stance_foot
-            assert full_sim.point_velocity(old_stance)[1] >= -TOL   # trailing foot lifts off
+            # the trailing foot lifts off
+            assert full_sim.point_velocity(q, res.v_plus, old_stance)[1] >= -TOL
 
 
 def test_prosthesis_phase_from_its_own_states(full_sim, sub_sim):
@@ -337,8 +333,7 @@ def test_prosthesis_phase_from_its_own_states(full_sim, sub_sim):
     gait = load_gait(DEFAULT_GAIT_FILE)
     ps, pns = gait.domain("ps"), gait.domain("pns")
     q, v = np.array(pns.guard_q), np.array(pns.guard_v)
-    full_sim.set_state(q, v)
-    anchor = tuple(full_sim.point_position("prosthesis_sole"))
+    anchor = tuple(full_sim.point_position(q, "prosthesis_sole"))
     v = impact_map(full_sim, [InterfaceConstraint(), PointContact("prosthesis_sole", anchor)],
                    q, v).v_plus
     rng = np.random.default_rng(7)
@@ -346,11 +341,9 @@ def test_prosthesis_phase_from_its_own_states(full_sim, sub_sim):
         q2 = q + 0.05 * rng.normal(size=len(q))
         for j in ("socket_x", "socket_z", "socket_pitch"):
             q2[full_sim.q_index(j)] = 0.0
-        full_sim.set_state(q2, v)
-        ph_full = phase(full_sim, "prosthesis_sole", ps.theta_plus, ps.theta_minus, v)
+        ph_full = phase(full_sim, q2, v, "prosthesis_sole", ps.theta_plus, ps.theta_minus)
         s = subsystem_state_from_full(full_sim, sub_sim, q2, v)
-        sub_sim.set_state(s.q, s.v)
-        ph_sub = phase(sub_sim, "prosthesis_sole", ps.theta_plus, ps.theta_minus, s.v)
+        ph_sub = phase(sub_sim, s.q, s.v, "prosthesis_sole", ps.theta_plus, ps.theta_minus)
         assert ph_sub.tau == pytest.approx(ph_full.tau, abs=1e-12)
         assert ph_sub.tau_dot == pytest.approx(ph_full.tau_dot, abs=1e-10)
 

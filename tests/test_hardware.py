@@ -32,11 +32,12 @@ from drake_prosthesis.hardware.hardware_config import HardwareConfig
 from drake_prosthesis.hardware.hardware_sensors import HardwareSensors
 from drake_prosthesis.hardware.ideal_sensors import IdealSensors
 from drake_prosthesis.hardware.motor import MotorDrive
+from drake_prosthesis.models.names import SOCKET_FRAME
 from drake_prosthesis.models.params import ProsthesisParams
 from drake_prosthesis.plant.constraints import InterfaceConstraint, PointContact, stack
 from drake_prosthesis.plant.hybrid_plant import PNS, PS, HumanProsthesisPlant, PlantConfig
 from drake_prosthesis.plant.planar_model import PlanarModel
-from drake_prosthesis.plant.subsystem import SOCKET_FRAME, subsystem_state_from_full
+from drake_prosthesis.plant.subsystem import subsystem_state_from_full
 
 T = 0.005  # the default 200 Hz tick
 #: Counts per motor revolution of a (practically) infinite-resolution encoder:
@@ -58,15 +59,13 @@ def _joints(sub: PlanarModel) -> list[str]:
 
 def _imu(model: PlanarModel, q, v) -> tuple[float, float]:
     """The true socket pitch and pitch rate."""
-    model.set_state(q, v)
-    return (model.frame_pitch(SOCKET_FRAME),
-            float(model.frame_twist_jacobian(SOCKET_FRAME)[2] @ v))
+    return (model.frame_pitch(q, SOCKET_FRAME),
+            float(model.frame_twist_jacobian(q, SOCKET_FRAME)[2] @ v))
 
 
 def _constrained(model: PlanarModel, q, v, foot: str):
     """v projected onto the domain's constraints: interface rigid, ``foot`` at rest."""
-    model.set_state(q, v)
-    anchor = tuple(model.point_position(foot))
+    anchor = tuple(model.point_position(q, foot))
     J = stack(model, [InterfaceConstraint(), PointContact(foot, anchor)], q, v).J
     return v - np.linalg.pinv(J) @ (J @ v)
 
@@ -116,8 +115,7 @@ def test_stance_base_state_is_the_true_state_up_to_the_sole_offset(request, conf
     q, v = random_state(full, seed)
     v = _constrained(full, q, v, SOLE)
     true = subsystem_state_from_full(full, sub, q, v)
-    full.set_state(q, v)
-    sole = full.point_position(SOLE)
+    sole = full.point_position(q, SOLE)
     joints = _joints(sub)
     pitch, rate = _imu(full, q, v)
     est = stance_base_state(sub, joints, q[[full.q_index(j) for j in joints]],
@@ -126,9 +124,8 @@ def test_stance_base_state_is_the_true_state_up_to_the_sole_offset(request, conf
     offset[sub.q_index("base_x")], offset[sub.q_index("base_z")] = sole
     np.testing.assert_allclose(est.q + offset, true.q, atol=1e-12)
     np.testing.assert_allclose(est.v, true.v, atol=1e-10)
-    sub.set_state(est.q, est.v)
-    np.testing.assert_allclose(sub.point_position(SOLE), 0.0, atol=1e-12)
-    np.testing.assert_allclose(sub.point_velocity(SOLE), 0.0, atol=1e-10)
+    np.testing.assert_allclose(sub.point_position(est.q, SOLE), 0.0, atol=1e-12)
+    np.testing.assert_allclose(sub.point_velocity(est.q, est.v, SOLE), 0.0, atol=1e-10)
 
 
 def test_swing_base_state_holds_position_and_zeroes_translation(sub_sim):
@@ -147,9 +144,8 @@ def test_flat_foot_gives_the_base_pitch_from_knee_and_ankle(sub_full, sub_sim):
     assert pitch == pytest.approx(angles[1] - angles[0])
     assert rate == pytest.approx(rates[1] - rates[0])
     est = stance_base_state(sub_full, joints, angles, rates, pitch, rate)
-    sub_full.set_state(est.q, est.v)
-    assert sub_full.frame_pitch("prosthesis_foot") == pytest.approx(0.0, abs=1e-12)
-    assert sub_full.frame_twist_jacobian("prosthesis_foot")[2] @ est.v == pytest.approx(
+    assert sub_full.frame_pitch(est.q, "prosthesis_foot") == pytest.approx(0.0, abs=1e-12)
+    assert sub_full.frame_twist_jacobian(est.q, "prosthesis_foot")[2] @ est.v == pytest.approx(
         0.0, abs=1e-12)
     with pytest.raises(ValueError, match="ankle"):
         flat_foot_pitch(sub_sim, ["prosthesis_knee"], [0.4], [2.0])
@@ -213,8 +209,7 @@ def _rig(full_sim: PlanarModel, sub_sim: PlanarModel, config: HardwareConfig,
     for joint, deg in (("base_pitch", 3.0), ("left_hip", 4.0), ("left_knee", 8.0),
                        ("right_hip", 2.0), ("prosthesis_knee", 4.0)):
         q[model.q_index(joint)] = np.radians(deg)
-    model.set_state(q, np.zeros(model.nv))
-    foot = model.point_position(FEET[domain])
+    foot = model.point_position(q, FEET[domain])
     q[model.q_index("base_x")] -= foot[0]
     q[model.q_index("base_z")] -= foot[1]
     v = _constrained(model, q, 0.5 * np.random.default_rng(1).normal(size=model.nv),
@@ -254,8 +249,7 @@ def test_hardware_sensors_equal_ideal_up_to_sole_offset_and_differencing(full_si
         rig.sim.AdvanceTo(k * T)
         hw, ideal = rig.eval(rig.hardware, "x_bar"), rig.eval(rig.ideal, "x_bar")
         x = rig.x()
-        full.set_state(x[:full.nq], x[full.nq:])
-        sole = full.point_position(SOLE)
+        sole = full.point_position(x[:full.nq], SOLE)
         # Positions: the same, up to the sole's position.
         np.testing.assert_allclose(hw[[ip, ik]], ideal[[ip, ik]], atol=1e-12)
         np.testing.assert_allclose(hw[[ix, iz]] + sole, ideal[[ix, iz]], atol=1e-12)
@@ -265,8 +259,7 @@ def test_hardware_sensors_equal_ideal_up_to_sole_offset_and_differencing(full_si
         knee_rate = ideal[nq + vk] if previous_knee is None else (
             (ideal[ik] - previous_knee) / T)
         assert hw[nq + vk] == pytest.approx(knee_rate, abs=1e-9)
-        sub.set_state(ideal[:nq], ideal[nq:])
-        J = sub.point_jacobian(SOLE)
+        J = sub.point_jacobian(ideal[:nq], SOLE)
         correction = np.linalg.solve(J[:, vxz], J[:, vk] * (knee_rate - ideal[nq + vk]))
         np.testing.assert_allclose(hw[nq:][vxz], ideal[nq:][vxz] - correction, atol=1e-6)
         if k > 0:

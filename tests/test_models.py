@@ -65,12 +65,11 @@ def test_segment_masses_match_winter(full):
 
 
 def test_segment_lengths_and_coms_match_winter(full):
-    q, v = np.zeros(full.nq), np.zeros(full.nv)
-    full.set_state(q, v)
-    hip = full.point_position("torso")
-    knee = full.point_position("left_shank")
-    ankle = full.point_position("left_foot")
-    shoulder = full.point_position("shoulder")
+    q = np.zeros(full.nq)
+    hip = full.point_position(q, "torso")
+    knee = full.point_position(q, "left_shank")
+    ankle = full.point_position(q, "left_foot")
+    shoulder = full.point_position(q, "shoulder")
     assert np.linalg.norm(hip - knee) == pytest.approx(THIGH_LENGTH_FRACTION * H)
     assert np.linalg.norm(knee - ankle) == pytest.approx(SHANK_LENGTH_FRACTION * H)
     assert np.linalg.norm(shoulder - hip) == pytest.approx(HAT_LENGTH_FRACTION * H)
@@ -83,8 +82,9 @@ def test_segment_lengths_and_coms_match_winter(full):
     assert _com_in_body(full, "torso")[2] == pytest.approx(
         WINTER["HAT"].com_proximal * HAT_LENGTH_FRACTION * H)
     # The prosthetic leg is as long as the human one (knee at the same height).
-    assert np.allclose(full.point_position("prosthesis_shank"), knee)
-    assert np.allclose(full.point_position("prosthesis_sole"), full.point_position("left_sole"))
+    assert np.allclose(full.point_position(q, "prosthesis_shank"), knee)
+    assert np.allclose(full.point_position(q, "prosthesis_sole"),
+                       full.point_position(q, "left_sole"))
 
 
 @pytest.mark.parametrize("model", MODELS)

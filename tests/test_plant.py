@@ -44,15 +44,13 @@ def test_zero_torque_stance_conserves_energy_and_constraints(full_sim, baumgarte
     config = PlantConfig(min_step_length_m=1e3, baumgarte_rate=baumgarte)
     sim, plant, ctx = _zero_torque_sim(full_sim, config, pose)
     q, v = plant.qv(ctx)
-    full_sim.set_state(q, v)
-    e0 = full_sim.energy()
+    e0 = full_sim.energy(q, v)
     worst_e, worst_h, worst_hd, max_ke = 0.0, 0.0, 0.0, 0.0
     for t in np.linspace(0.01, 1.0, 100):
         sim.AdvanceTo(t)
         q, v = plant.qv(ctx)
-        full_sim.set_state(q, v)
-        worst_e = max(worst_e, abs(full_sim.energy() - e0))
-        max_ke = max(max_ke, full_sim.kinetic_energy())
+        worst_e = max(worst_e, abs(full_sim.energy(q, v) - e0))
+        max_ke = max(max_ke, full_sim.kinetic_energy(q, v))
         r = plant.GetOutputPort("constraint_residual").Eval(ctx)
         worst_h, worst_hd = max(worst_h, r[0]), max(worst_hd, r[1])
     assert max_ke > 50.0, "the walker should have collapsed and gained kinetic energy"
@@ -74,13 +72,12 @@ def test_foot_strike_applies_the_impact_map_and_switches_domain(full_sim):
     h = plant.hybrid(ctx)
     assert h.steps == 1 and h.domain == PNS
     q, v = plant.qv(ctx)
-    full_sim.set_state(q, v)
-    foot = full_sim.point_position("left_sole")
+    foot = full_sim.point_position(q, "left_sole")
     # The strike was localized on the ground, past the minimum step length.
     assert abs(foot[1]) < 1e-4
-    assert foot[0] - full_sim.point_position("prosthesis_sole")[0] >= 0.15
+    assert foot[0] - full_sim.point_position(q, "prosthesis_sole")[0] >= 0.15
     assert np.allclose([h.stance_x, h.stance_z], foot, atol=1e-6)
-    assert np.abs(full_sim.point_velocity("left_sole")).max() < 1e-3
+    assert np.abs(full_sim.point_velocity(q, v, "left_sole")).max() < 1e-3
 
 
 def test_passive_scenario_falls_and_stops_cleanly():

@@ -298,8 +298,7 @@ def test_push_is_the_shoulder_jacobian_transpose_times_the_force_in_its_window()
     for t, on in ((0.49, False), (0.5, True), (0.55, True), (0.6, False)):
         context.SetTime(t)
         out = push.GetOutputPort("external_force").Eval(context)
-        model.set_state(q, v)
-        J = model.point_jacobian(PUSH_FRAME, "xz")
+        J = model.point_jacobian(q, PUSH_FRAME, "xz")
         np.testing.assert_allclose(out, J.T @ [80.0, 0.0] if on else 0.0, atol=1e-12)
 
 

@@ -58,12 +58,11 @@ def test_contact_marker_is_at_the_stance_foot_of_the_domain(meshcat, domain, foo
     built, overlay, root = _overlay_at(meshcat, domain)
     pose = overlay.pose(overlay.GetMyContextFromRoot(root))
     model = built.plant.model
-    q, v = built.plant.qv(built.plant.GetMyContextFromRoot(root))
-    model.set_state(q, v)
-    assert np.allclose(pose.contact[[0, 2]], model.point_position(foot), atol=1e-9)
+    q, _ = built.plant.qv(built.plant.GetMyContextFromRoot(root))
+    assert np.allclose(pose.contact[[0, 2]], model.point_position(q, foot), atol=1e-9)
     other = "left_sole" if foot == "prosthesis_sole" else "prosthesis_sole"
     # The two feet are apart, so a domain switch moves the marker.
-    assert abs(pose.contact[0] - model.point_position(other)[0]) > 0.3
+    assert abs(pose.contact[0] - model.point_position(q, other)[0]) > 0.3
 
 
 def test_force_arrow_is_F_f_rotated_out_of_the_socket_frame_at_1mm_per_N(meshcat):
@@ -73,13 +72,13 @@ def test_force_arrow_is_F_f_rotated_out_of_the_socket_frame_at_1mm_per_N(meshcat
     pose = overlay.pose(overlay.GetMyContextFromRoot(root))
     # Independently: the socket's pitch θ about +y takes socket (F_x, F_z) to the world.
     model = PlanarModel(plant.model.urdf)
-    model.set_state(*plant.qv(plant.GetMyContextFromRoot(root)))
-    th = model.frame_pitch("prosthesis_thigh")
+    q, _ = plant.qv(plant.GetMyContextFromRoot(root))
+    th = model.frame_pitch(q, "prosthesis_thigh")
     expected = [np.cos(th) * F_x + np.sin(th) * F_z, -np.sin(th) * F_x + np.cos(th) * F_z]
     assert abs(th) > 0.2, "the stride pose tilts the socket, so the rotation matters"
     assert np.allclose(pose.force_world[[0, 2]], expected, atol=1e-9)
     assert pose.force_world[1] == 0.0
-    assert np.allclose(pose.force_origin[[0, 2]], model.point_position("prosthesis_thigh"))
+    assert np.allclose(pose.force_origin[[0, 2]], model.point_position(q, "prosthesis_thigh"))
     # Standing on the prosthesis, the human pushes it down with about body weight.
     assert pose.force_world[2] < -300.0
     assert pose.arrow_length_m == pytest.approx(np.hypot(F_x, F_z) / 1000.0)
@@ -190,8 +189,7 @@ def test_replay_animates_the_overlay_with_the_bodies(page, replay):
         s = _scene(page, *paths)
         length = s["/overlay/F_f/shaft"]["scale"][2] + head * s["/overlay/F_f/tip/head"]["scale"][0]
         F_x, F_z, _ = log["F_f"][k]
-        model.set_state(log["x"][k, :nq], log["x"][k, nq:])
-        th = model.frame_pitch("prosthesis_thigh")
+        th = model.frame_pitch(log["x"][k, :nq], "prosthesis_thigh")
         f = np.array([np.cos(th) * F_x + np.sin(th) * F_z, -np.sin(th) * F_x + np.cos(th) * F_z])
         assert s["/overlay/F_f"]["visible"]
         assert length == pytest.approx(np.hypot(*f) / 1000.0, rel=2e-2, abs=2e-3), t
@@ -225,8 +223,7 @@ def test_walking_replay_keeps_the_walker_in_view(walk, tmp_path):
     nq = model.nq
 
     def hip_x(k: int) -> float:
-        model.set_state(log["x"][k, :nq], log["x"][k, nq:])
-        return float(model.point_position("prosthesis_thigh")[0])
+        return float(model.point_position(log["x"][k, :nq], "prosthesis_thigh")[0])
 
     early, late = 3, len(log["t"]) - 4
     assert hip_x(late) - hip_x(early) > 1.0, "two steps carry the hip over a metre"

@@ -14,15 +14,20 @@ prosthesis knows nothing about.
 
 
 import dataclasses as dc
+from collections.abc import Mapping
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
+from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.gait.gait_file import Gait
-from drake_prosthesis.gait.outputs import output_terms
+from drake_prosthesis.gait.outputs import OutputTerms, output_terms
+from drake_prosthesis.models.names import DOMAINS
+from drake_prosthesis.plant.constraints import HolonomicConstraint
 from drake_prosthesis.plant.dynamics import affine_in_torque
-from drake_prosthesis.plant.hybrid_plant import DOMAINS, HumanProsthesisPlant
+from drake_prosthesis.plant.hybrid_plant import actuator_split
+from drake_prosthesis.plant.planar_model import PlanarModel
 
 
 @dc.dataclass
@@ -36,7 +41,6 @@ class HumanControlConfig:
     rate_hz: float = 1000.0
 
     def validate(self, path: str) -> None:
-        from drake_prosthesis.common.errors import UserError
         if self.rate_hz < 0:
             raise UserError(f"{path}rate_hz must be >= 0 (0 = continuous)")
 
@@ -47,16 +51,19 @@ class HumanController(LeafSystem):
 
     Inputs: ``x`` (full state), ``u_s`` (prosthesis torque), ``domain``.
     Outputs: ``u_r`` and ``y`` (the human's output errors, for the logs).
+
+    ``model`` is this system's own full-order model (not the plant's);
+    ``constraints`` the plant's holonomic constraints per domain
+    (``HumanProsthesisPlant.constraints_per_domain``).
     """
 
-    def __init__(self, plant: HumanProsthesisPlant, gait: Gait, config: HumanControlConfig):
+    def __init__(self, model: PlanarModel,
+                 constraints: Mapping[int, list[HolonomicConstraint]], gait: Gait,
+                 config: HumanControlConfig):
         super().__init__()
-        self.plant, self.model, self.config = plant, plant.model, config
+        self.model, self.constraints, self.config = model, dict(constraints), config
         self.gaits = {i: gait.domain(name).human_part() for i, name in enumerate(DOMAINS)}
-
-        names = self.model.actuator_names()
-        self._r = [names.index(n) for n in plant.human_actuators]
-        self._s = [names.index(n) for n in plant.prosthesis_actuators]
+        self._r, self._s = actuator_split(model)
         self.x_port = self.DeclareVectorInputPort("x", self.model.nq + self.model.nv)
         self.u_s_port = self.DeclareVectorInputPort("u_s", len(self._s))
         self.domain_port = self.DeclareVectorInputPort("domain", 1)
@@ -84,17 +91,15 @@ class HumanController(LeafSystem):
     def torque(self, q: np.ndarray, v: np.ndarray, u_s: np.ndarray, domain: int
                ) -> tuple[np.ndarray, np.ndarray]:
         """u_r and the output errors y of the human's outputs."""
-        m, g = self.model, self.gaits[domain]
-        out = output_terms(m, q, v, g.outputs, g.curves, g.stance_foot, g.theta_plus,
-                           g.theta_minus)
-        r = affine_in_torque(m, self.plant.constraints(domain, (0.0, 0.0)), q, v)
+        out = output_terms(self.model, q, v, self.gaits[domain])
+        r = affine_in_torque(self.model, self.constraints[domain], q, v)
         qdd_per_u_r = r.A[:, self._r]
         qdd_drift = r.A[:, self._s] @ u_s + r.a
         nu = self.output_acceleration(out)
         A = out.J @ qdd_per_u_r
         return np.linalg.solve(A, nu - out.J @ qdd_drift - out.Jdot_v), out.y
 
-    def output_acceleration(self, out) -> np.ndarray:
+    def output_acceleration(self, out: OutputTerms) -> np.ndarray:
         """ν = −K_p y − K_d ẏ on the human's outputs."""
         return -self.config.kp * out.y - self.config.kd * out.y_dot
 

@@ -21,9 +21,17 @@ from __future__ import annotations
 import dataclasses as dc
 import math
 import time
+from typing import NamedTuple
 
 import numpy as np
-from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
+from pydrake.solvers import (
+    LinearConstraint,
+    LinearEqualityConstraint,
+    MathematicalProgram,
+    OsqpSolver,
+    QuadraticCost,
+    SolverOptions,
+)
 
 from drake_prosthesis.control.res_clf import RESCLF
 from drake_prosthesis.gait.gait_file import DomainGait
@@ -44,6 +52,26 @@ class QPWeights:
     sigma: float = 1e-7
     rho: float = 1e4
     max_iter: int = 20000
+
+
+class QPSizes(NamedTuple):
+    """Block sizes of Υ = (q̈̄, u_s, λ̄_h, δ): η̄, the prosthesis torques, the contact rows."""
+
+    nv: int
+    nu: int
+    nh: int
+
+
+@dc.dataclass(frozen=True)
+class QPEvaluators:
+    """The parts of the program whose coefficients change every tick."""
+
+    #: ‖J̇_c q̄̇ + J_c q̈̄ − μ_pd‖² + σ W(Υ) + ρ δ, as ½ΥᵀQΥ + bᵀΥ.
+    cost: QuadraticCost
+    #: D̄ q̈̄ − B̄ u_s − J̄_hᵀ λ̄_h = F − H̄ (eq. 4).
+    dynamics: LinearEqualityConstraint
+    #: L_G V J_y q̈̄ − δ ≤ −(γ/ε) V − L_F V − L_G V J̇_y q̄̇.
+    clf: LinearConstraint
 
 
 @dc.dataclass
@@ -103,7 +131,7 @@ class IDCLFQP:
         nv, nu = self.model.nv, self.model.B.shape[1]
         self.contacts = subsystem.stance_constraints()
         nh = sum(c.size for c in self.contacts)
-        self.sizes = (nv, nu, nh)
+        self.sizes = QPSizes(nv, nu, nh)
         prog = MathematicalProgram()
         self.qdd = prog.NewContinuousVariables(nv, "qdd")
         self.u = prog.NewContinuousVariables(nu, "u_s")
@@ -112,16 +140,15 @@ class IDCLFQP:
         self.vars = np.concatenate([self.qdd, self.u, self.lam, self.delta])
         assert list(prog.FindDecisionVariableIndices(self.vars)) == list(range(len(self.vars)))
         n = len(self.vars)
-        self.cost = prog.AddQuadraticCost(np.eye(n), np.zeros(n), self.vars, is_convex=True)
-        self.dynamics = prog.AddLinearEqualityConstraint(np.zeros((nv, n)), np.zeros(nv),
-                                                         self.vars)
-        self.clf_constraint = prog.AddLinearConstraint(np.zeros((1, n)), np.array([-np.inf]),
-                                                       np.zeros(1), self.vars)
+        cost = prog.AddQuadraticCost(np.eye(n), np.zeros(n), self.vars, is_convex=True)
+        dynamics = prog.AddLinearEqualityConstraint(np.zeros((nv, n)), np.zeros(nv), self.vars)
+        clf_row = prog.AddLinearConstraint(np.zeros((1, n)), np.array([-np.inf]), np.zeros(1),
+                                           self.vars)
         self.torque_box = prog.AddBoundingBoxConstraint(-self.u_max, self.u_max, self.u)
         prog.AddBoundingBoxConstraint(0.0, np.inf, self.delta)
         self.prog = prog
-        self._evaluators = (self.cost.evaluator(), self.dynamics.evaluator(),
-                            self.clf_constraint.evaluator())
+        self.evaluators = QPEvaluators(cost.evaluator(), dynamics.evaluator(),
+                                       clf_row.evaluator())
         self.solver = OsqpSolver()
         self.options = SolverOptions()
         for key, value in (("eps_abs", 1e-7), ("eps_rel", 1e-7),
@@ -146,10 +173,9 @@ class IDCLFQP:
                  ) -> QPMatrices:
         """The tick's matrices of eq. 8-9 at (q̄, q̄̇), written into the held buffers."""
         nv, nu, nh = self.sizes
-        out = output_terms(self.model, q, v, gait.outputs, gait.curves, gait.stance_foot,
-                           gait.theta_plus, gait.theta_minus)
+        out = output_terms(self.model, q, v, gait)
         m = self.model
-        D, H = m.mass_matrix(), m.bias()
+        D, H = m.mass_matrix(q), m.bias(q, v)
         contacts = stack(m, self.contacts, q, v)
         J_h = contacts.J
         xi = np.concatenate([out.y, out.y_dot])
@@ -179,10 +205,10 @@ class IDCLFQP:
         mats = self.assemble(q, v, gait, force)
         if not mats.finite:
             return self.not_solved(mats)
-        cost, dynamics, clf = self._evaluators
-        cost.UpdateCoefficients(mats.Q, mats.b, is_convex=True)
-        dynamics.UpdateCoefficients(mats.Aeq, mats.beq)
-        clf.UpdateCoefficients(mats.Aclf, self._no_lower_bound, np.array([mats.clf_ub]))
+        e = self.evaluators
+        e.cost.UpdateCoefficients(mats.Q, mats.b, is_convex=True)
+        e.dynamics.UpdateCoefficients(mats.Aeq, mats.beq)
+        e.clf.UpdateCoefficients(mats.Aclf, self._no_lower_bound, np.array([mats.clf_ub]))
         return self.run_solver(self.prog, self.vars, mats)
 
     def not_solved(self, mats: QPMatrices) -> QPResult:

@@ -15,6 +15,7 @@ gains): only ``id-clf-qp-ff`` uses it, as in the paper.
 from __future__ import annotations
 
 import dataclasses as dc
+from collections.abc import Mapping
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
@@ -23,17 +24,25 @@ from drake_prosthesis.control.human_controller import HumanController
 from drake_prosthesis.control.res_clf import RESCLF
 from drake_prosthesis.gait.gait_file import Gait
 from drake_prosthesis.gait.outputs import output_terms
+from drake_prosthesis.models.names import DOMAINS
+from drake_prosthesis.plant.constraints import HolonomicConstraint
 from drake_prosthesis.plant.dynamics import affine_in_torque
-from drake_prosthesis.plant.hybrid_plant import DOMAINS, HumanProsthesisPlant
+from drake_prosthesis.plant.planar_model import PlanarModel
 
 
 class InteractionForceOracle(LeafSystem):
-    """Inputs ``x``, ``domain``; output ``F_f`` under the full-order FL torque."""
+    """Inputs ``x``, ``domain``; output ``F_f`` under the full-order FL torque.
 
-    def __init__(self, plant: HumanProsthesisPlant, gait: Gait, human: HumanController,
-                 clf: RESCLF):
+    ``model`` is this system's own full-order model; ``constraints`` the plant's
+    per domain (``HumanProsthesisPlant.constraints_per_domain``); ``human``
+    gives the human's output gains, ``clf`` the prosthesis's.
+    """
+
+    def __init__(self, model: PlanarModel,
+                 constraints: Mapping[int, list[HolonomicConstraint]], gait: Gait,
+                 human: HumanController, clf: RESCLF):
         super().__init__()
-        self.plant, self.model = plant, plant.model
+        self.model, self.constraints = model, dict(constraints)
         self.gaits = {i: gait.domain(name) for i, name in enumerate(DOMAINS)}
         self.human = human
         self.clf = clf
@@ -44,10 +53,9 @@ class InteractionForceOracle(LeafSystem):
 
     def feedback_linearizing_torque(self, q, v, domain: int) -> tuple[np.ndarray, np.ndarray]:
         """u of all actuators with ÿ = ν for every output; and F_f of eq. 3 under it."""
-        m, g = self.model, self.gaits[domain]
-        out = output_terms(m, q, v, g.outputs, g.curves, g.stance_foot, g.theta_plus,
-                           g.theta_minus)
-        r = affine_in_torque(m, self.plant.constraints(domain, (0.0, 0.0)), q, v)
+        g = self.gaits[domain]
+        out = output_terms(self.model, q, v, g)
+        r = affine_in_torque(self.model, self.constraints[domain], q, v)
         human = [i for i, j in enumerate(g.outputs) if not j.startswith("prosthesis_")]
         prosthesis = [i for i, j in enumerate(g.outputs) if j.startswith("prosthesis_")]
         nu = np.empty(len(g.outputs))

@@ -31,8 +31,7 @@ def swing_feedback_linearization(model: PlanarModel, q: np.ndarray, v: np.ndarra
                                  joint_v_indices: list[int], qdd_desired: np.ndarray,
                                  force: np.ndarray) -> np.ndarray:
     """u_s giving the joints ``qdd_desired`` under D̄ q̈̄ + H̄ = B̄ u + F."""
-    model.set_state(q, v)
-    D, H, B = model.mass_matrix(), model.bias(), model.B
+    D, H, B = model.mass_matrix(q), model.bias(q, v), model.B
     S = np.zeros((len(joint_v_indices), model.nv))
     S[np.arange(len(joint_v_indices)), joint_v_indices] = 1.0
     A = S @ np.linalg.solve(D, B)

@@ -254,8 +254,7 @@ class ProsthesisController(LeafSystem):
 
     def _pd_stance(self, q, v, d) -> np.ndarray:
         g = self.gait_ps
-        out = output_terms(self.model, q, v, g.outputs, g.curves, g.stance_foot, g.theta_plus,
-                           g.theta_minus)
+        out = output_terms(self.model, q, v, g)
         d.tau, d.y, d.y_dot, d.y_desired = out.tau, out.y[0], out.y_dot[0], out.y_desired[0]
         return pd_torque(out.y, out.y_dot, self.config.pd_kp, self.config.pd_kd)
 

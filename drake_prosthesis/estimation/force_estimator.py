@@ -27,9 +27,9 @@ def residual_dynamics(model: PlanarModel, q_prev: np.ndarray, v_prev: np.ndarray
                       v_now: np.ndarray, dt: float, u_prev: np.ndarray,
                       Jh_T_lam_prev: np.ndarray) -> np.ndarray:
     """𝓕_{k−1} of eq. 11, written without inverting D̄."""
-    model.set_state(q_prev, v_prev)
     qdd_est = (v_now - v_prev) / dt
-    return model.mass_matrix() @ qdd_est + model.bias() - model.B @ u_prev - Jh_T_lam_prev
+    return (model.mass_matrix(q_prev) @ qdd_est + model.bias(q_prev, v_prev)
+            - model.B @ u_prev - Jh_T_lam_prev)
 
 
 class _History:

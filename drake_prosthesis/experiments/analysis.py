@@ -19,7 +19,7 @@ from pydrake.systems.analysis import Simulator
 
 from drake_prosthesis.gait.outputs import output_terms
 from drake_prosthesis.plant.constraints import stack
-from drake_prosthesis.plant.dynamics import solve_constrained
+from drake_prosthesis.plant.dynamics import solve_constrained, solve_kkt
 from drake_prosthesis.plant.hybrid_plant import PS
 from drake_prosthesis.plant.subsystem import ProsthesisSubsystem, subsystem_state_from_full
 from drake_prosthesis.sim.scenarios import ScenarioConfig
@@ -53,15 +53,14 @@ def torque_authority(config: ScenarioConfig, t: float, du: float = 1.0) -> Torqu
     human = built.diagram.GetSubsystemByName("human_controller")
     sub = built.controller.model
     g = built.controller.gait_ps
-    anchor = plant.model.point_position(plant.feet[PS])
+    anchor = plant.model.point_position(q, plant.feet[PS])
     u0 = built.controller.GetOutputPort("u_s").Eval(built.controller.GetMyContextFromRoot(root))
 
     def knee_accel(u_s: np.ndarray, u_r: np.ndarray) -> tuple[float, np.ndarray]:
         sol = solve_constrained(plant.model, plant.constraints(PS, anchor), q, v,
                                 plant.torque_vector(u_r, u_s))
         s = subsystem_state_from_full(plant.model, sub, q, v, sol.vdot)
-        o = output_terms(sub, s.q, s.v, g.outputs, g.alpha, g.stance_foot, g.theta_plus,
-                         g.theta_minus)
+        o = output_terms(sub, s.q, s.v, g)
         return float((o.J @ s.vdot + o.Jdot_v)[0]), sol.multiplier("F_f")
 
     u1 = u0 + du
@@ -72,17 +71,13 @@ def torque_authority(config: ScenarioConfig, t: float, du: float = 1.0) -> Torqu
 
     s = subsystem_state_from_full(plant.model, sub, q, v)
     force = ProsthesisSubsystem(sub).interaction_jacobian(s.q, s.v).T @ F0
-    sub.set_state(s.q, s.v)
-    D, H, B = sub.mass_matrix(), sub.bias(), sub.B
+    D, H, B = sub.mass_matrix(s.q), sub.bias(s.q, s.v), sub.B
     c = stack(sub, ProsthesisSubsystem(sub).stance_constraints(), s.q, s.v)
-    k = c.J.shape[0]
-    kkt = np.block([[D, -c.J.T], [c.J, np.zeros((k, k))]])
-    o = output_terms(sub, s.q, s.v, g.outputs, g.alpha, g.stance_foot, g.theta_plus,
-                     g.theta_minus)
+    o = output_terms(sub, s.q, s.v, g)
 
     def model_accel(u_s):
-        x = np.linalg.solve(kkt, np.concatenate([B @ u_s + force - H, -c.Jdot_v]))
-        return float((o.J @ x[:sub.nv] + o.Jdot_v)[0])
+        qdd, _ = solve_kkt(D, c.J, B @ u_s + force - H, -c.Jdot_v)
+        return float((o.J @ qdd + o.Jdot_v)[0])
 
     return TorqueAuthority(model=(model_accel(u1) - model_accel(u0)) / du,
                            closed_loop=(a1 - a0) / du, human_torque_held=(a1_held - a0) / du)

@@ -20,7 +20,8 @@ import dataclasses as dc
 
 import numpy as np
 
-from drake_prosthesis.gait.bezier import BezierCurves, desired_outputs
+from drake_prosthesis.gait.bezier import desired_outputs
+from drake_prosthesis.gait.gait_file import DomainGait
 from drake_prosthesis.gait.phase_variable import phase
 from drake_prosthesis.plant.planar_model import PlanarModel
 
@@ -38,19 +39,18 @@ class OutputTerms:
     tau_dot: float = 0.0
 
 
-def output_terms(model: PlanarModel, q: np.ndarray, v: np.ndarray, joints: list[str],
-                 alpha: np.ndarray | BezierCurves, stance_sole: str, theta_plus: float,
-                 theta_minus: float) -> OutputTerms:
-    """Outputs of the joints ``joints`` against Bézier coefficients ``alpha`` (an
-    array, or ``BezierCurves`` with their derivatives precomputed)."""
-    model.set_state(q, v)
-    ph = model.memoized(("phase", stance_sole, theta_plus, theta_minus),
-                        lambda: phase(model, stance_sole, theta_plus, theta_minus, v))
-    yd, dyd, ddyd = desired_outputs(alpha, ph.tau)
-    q_rows, v_rows = model.coordinate_indices(tuple(joints))
+def output_terms(model: PlanarModel, q: np.ndarray, v: np.ndarray, domain: DomainGait
+                 ) -> OutputTerms:
+    """The outputs of ``domain`` (its joints against its Bézier curves, in its phase
+    variable) at (q, q̇)."""
+    key = ("phase", domain.stance_foot, domain.theta_plus, domain.theta_minus)
+    ph = model.memoized(key, lambda: phase(model, q, v, domain.stance_foot, domain.theta_plus,
+                                           domain.theta_minus), q, v)
+    yd, dyd, ddyd = desired_outputs(domain.curves, ph.tau)
+    q_rows, v_rows = model.coordinate_indices(tuple(domain.outputs))
     ya = q[q_rows]
     J = np.outer(-dyd, ph.J)
-    J[np.arange(len(joints)), v_rows] += 1.0         # ∂y_a/∂q: the joints' own rows
+    J[np.arange(len(domain.outputs)), v_rows] += 1.0   # ∂y_a/∂q: the joints' own rows
     y = ya - yd
     y_dot = J @ v
     Jdot_v = -ddyd * ph.tau_dot**2 - dyd * ph.Jdot_v

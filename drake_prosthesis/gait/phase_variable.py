@@ -18,9 +18,8 @@ import math
 
 import numpy as np
 
+from drake_prosthesis.models.names import SOCKET_FRAME
 from drake_prosthesis.plant.planar_model import PlanarModel
-
-SOCKET = "prosthesis_thigh"
 
 
 @dc.dataclass
@@ -33,11 +32,11 @@ class PhaseTerms:
     Jdot_v: float
 
 
-def stance_leg_angle(model: PlanarModel, stance_sole: str, v: np.ndarray
+def stance_leg_angle(model: PlanarModel, q: np.ndarray, v: np.ndarray, stance_sole: str
                      ) -> tuple[float, float, np.ndarray, float]:
-    """θ, θ̇, ∂θ/∂q, J̇_θ q̇ at the model's current state."""
-    p_socket, J_socket, b_socket = model.point_kinematics(SOCKET)
-    p_sole, J_sole, b_sole = model.point_kinematics(stance_sole)
+    """θ, θ̇, ∂θ/∂q, J̇_θ q̇ at (q, q̇)."""
+    p_socket, J_socket, b_socket = model.point_kinematics(q, v, SOCKET_FRAME)
+    p_sole, J_sole, b_sole = model.point_kinematics(q, v, stance_sole)
     r, J_r, b_r = p_socket - p_sole, J_socket - J_sole, b_socket - b_sole
     rx, rz = float(r[0]), float(r[1])
     n2 = rx * rx + rz * rz
@@ -49,9 +48,9 @@ def stance_leg_angle(model: PlanarModel, stance_sole: str, v: np.ndarray
     return theta, theta_dot, J, float(bias)
 
 
-def phase(model: PlanarModel, stance_sole: str, theta_plus: float, theta_minus: float,
-          v: np.ndarray) -> PhaseTerms:
-    """τ and its derivatives at the model's current state."""
-    theta, theta_dot, J, bias = stance_leg_angle(model, stance_sole, v)
+def phase(model: PlanarModel, q: np.ndarray, v: np.ndarray, stance_sole: str,
+          theta_plus: float, theta_minus: float) -> PhaseTerms:
+    """τ and its derivatives at (q, q̇)."""
+    theta, theta_dot, J, bias = stance_leg_angle(model, q, v, stance_sole)
     scale = 1.0 / (theta_minus - theta_plus)
     return PhaseTerms((theta - theta_plus) * scale, theta_dot * scale, J * scale, bias * scale)

@@ -48,17 +48,17 @@ from math import comb
 
 import numpy as np
 from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
-from pydrake.multibody.tree import MultibodyForces
+from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
 from pydrake.planning import DirectCollocation
 from pydrake.solvers import IpoptSolver, MathematicalProgram, SnoptSolver
 
 from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.gait.bezier import fit_bezier
 from drake_prosthesis.gait.gait_file import PHASE_DEFINITION, DomainGait, Gait
-from drake_prosthesis.gait.phase_variable import SOCKET
 from drake_prosthesis.gait_design.mocap import HumanGait
 from drake_prosthesis.gait_design.pinned_model import PIN, PinnedModel
 from drake_prosthesis.models.generation import model_filename, model_path
+from drake_prosthesis.models.names import SOCKET_FRAME
 from drake_prosthesis.models.params import ModelParams
 from drake_prosthesis.plant.planar_model import PlanarModel
 
@@ -203,7 +203,7 @@ def _bernstein(degree: int, s) -> np.ndarray:
 
 def stance_angle(model: PinnedModel, q, v):
     """θ and θ̇ of the phase variable on a pinned model (the sole is at the origin)."""
-    (x, z), (xd, zd) = model.point_state(q, v, SOCKET)
+    (x, z), (xd, zd) = model.point_state(q, v, SOCKET_FRAME)
     sx, sz = model.point(q, model.stance_sole)
     x, z = x - sx, z - sz
     return np.arctan2(x, z), (z * xd - x * zd) / (x * x + z * z)
@@ -242,8 +242,7 @@ def data_targets(human: HumanGait, full: PlanarModel, options: GaitOptions) -> T
     for percent, lead, trail in ((0.0, "prosthesis_sole", "left_sole"),
                                  (50.0, "left_sole", "prosthesis_sole")):
         q = _posed_full_q(full, human, percent, lean)
-        full.set_state(q, np.zeros(full.nv))
-        steps.append(full.point_position(lead)[0] - full.point_position(trail)[0])
+        steps.append(full.point_position(q, lead)[0] - full.point_position(q, trail)[0])
     step = float(np.mean(steps))
     if step <= 0.05:
         raise UserError(f"{human.source}: the data's heel-strike pose has no forward step "
@@ -322,7 +321,7 @@ class KnotConstraint:
     def __init__(self, d: _Domain, mu: float, weight: float, boundary: bool, with_zd: bool):
         self.d, self.mu, self.weight = d, mu, weight
         self.boundary, self.with_zd = boundary, with_zd
-        self.frames = (SOCKET, d.spec.swing_sole)
+        self.frames = (SOCKET_FRAME, d.spec.swing_sole)
 
     def __call__(self, z):
         z = np.asarray(z)
@@ -361,7 +360,7 @@ class KnotConstraint:
         jac += [dF[1] / w, (mu * dF[1] - dF[0]) / w, (mu * dF[1] + dF[0]) / w]
 
         # phase variable θ, θ̇ of the socket about the stance sole (at the origin)
-        (sv, sd) = t.points[SOCKET]
+        (sv, sd) = t.points[SOCKET_FRAME]
         rx, rz, rxd, rzd = sv
         n2 = rx * rx + rz * rz
         theta = math.atan2(rx, rz)
@@ -544,13 +543,12 @@ class GaitProblem:
         Ta = a.model.full_velocity_map(names, qa)
         Tb = b.model.full_velocity_map(names, qb)
         ad = np.asarray(z).dtype == object
-        plant, ctx = (self.full_ad, self.full_ad_context) if ad else (
-            self.full.plant, self.full.context)
-        plant.SetPositions(ctx, q_full)
-        if not ad:
-            self.full.invalidate()  # its context was written directly
+        if ad:
+            plant, ctx = self.full_ad, self.full_ad_context
+            plant.SetPositions(ctx, q_full)
+        else:
+            plant, ctx = self.full.plant, self.full.context_at(q_full)
         D = plant.CalcMassMatrix(ctx)
-        from pydrake.multibody.tree import JacobianWrtVariable
         J = plant.CalcJacobianTranslationalVelocity(
             ctx, JacobianWrtVariable.kV, plant.GetFrameByName(b.spec.stance_sole), np.zeros(3),
             plant.world_frame(), plant.world_frame())[[0, 2]]

@@ -41,15 +41,13 @@ from pydrake.multibody.tree import (
 )
 
 from drake_prosthesis.models.generation import generate_urdf
+from drake_prosthesis.models.names import BASE_JOINTS, INTERFACE_JOINTS, XZ
 from drake_prosthesis.models.params import ModelParams
-from drake_prosthesis.plant.constraints import INTERFACE_JOINTS
 
 PIN = "stance_pin"
 #: The force-reading sliders under the pin (``knot_terms`` only).
 SLIDERS = ("ground_x", "ground_z")
-BASE_JOINTS = ("base_x", "base_z", "base_pitch")
 TORSO = "torso"
-XZ = [0, 2]
 
 
 def _welded_source(params: ModelParams) -> MultibodyPlant:
@@ -333,14 +331,13 @@ class PinnedModel:
     def from_full(self, full, q: np.ndarray, v: np.ndarray | None = None):
         """(q, q̇) of this chain from a full-model state (a ``PlanarModel``) whose
         stance sole is at rest (the pin angle is the sole's pitch, in (−π, π])."""
-        full.set_state(q, np.zeros(full.nv) if v is None else v)
         out_q = np.zeros(self.nq)
         out_v = np.zeros(self.nv)
         for i, n in enumerate(self.joint_names):
             if n == PIN:
-                out_q[i] = full.frame_pitch(self.stance_sole)
+                out_q[i] = full.frame_pitch(q, self.stance_sole)
                 if v is not None:
-                    out_v[i] = full.frame_twist_jacobian(self.stance_sole)[2] @ v
+                    out_v[i] = full.frame_twist_jacobian(q, self.stance_sole)[2] @ v
             else:
                 out_q[i] = q[full.q_index(n)]
                 if v is not None:

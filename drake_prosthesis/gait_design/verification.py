@@ -121,8 +121,7 @@ def dense_outputs(sol: GaitSolution, ds) -> tuple[np.ndarray, np.ndarray, np.nda
 def outputs_on_curve(full, q: np.ndarray, v: np.ndarray, domain) -> tuple[np.ndarray, np.ndarray]:
     """y and ẏ of a gait domain's outputs at a full-model state (``output_terms``;
     at a domain's ends, where τ is 0 or 1 up to rounding, it is continuous)."""
-    ot = output_terms(full, q, v, domain.outputs, domain.alpha, domain.stance_foot,
-                      domain.theta_plus, domain.theta_minus)
+    ot = output_terms(full, q, v, domain)
     return ot.y, ot.y_dot
 
 
@@ -158,9 +157,8 @@ def check_gait(sol: GaitSolution) -> GaitReport:
             lam = solve_constrained(full, c, q, v, u).multiplier("lambda_g")
             fz_min = min(fz_min, float(lam[1]))
             ratio = max(ratio, abs(float(lam[0])) / max(float(lam[1]), 1e-12))
-            full.set_state(q, v)
             if 0 < k < len(qs) - 1:
-                clearance = min(clearance, float(full.point_position(swing)[1]))
+                clearance = min(clearance, float(full.point_position(q, swing)[1]))
             knee_max = max(knee_max, abs(float(u[k_knee])))
             human_max = max(human_max, float(np.abs(np.delete(u, k_knee)).max()))
 
@@ -170,8 +168,7 @@ def check_gait(sol: GaitSolution) -> GaitReport:
         b = 1 - a
         da, db = gait.domains[a], gait.domains[b]
         q, v = np.array(da.guard_q), np.array(da.guard_v)
-        full.set_state(q, v)
-        new_anchor = full.point_position(db.stance_foot)
+        new_anchor = full.point_position(q, db.stance_foot)
         res = impact_map(full, [InterfaceConstraint(), PointContact(db.stance_foot,
                                                                     tuple(new_anchor))], q, v)
         y, y_dot = outputs_on_curve(full, q, res.v_plus, db)

@@ -34,11 +34,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from drake_prosthesis.models.names import PROSTHESIS_FOOT, PROSTHESIS_SOLE
 from drake_prosthesis.plant.planar_model import PlanarModel
 from drake_prosthesis.plant.subsystem import SubsystemState
-
-SOLE = "prosthesis_sole"
-FOOT = "prosthesis_foot"
 
 
 def _state(sub: PlanarModel, joints: list[str], joint_q, joint_v, pitch: float,
@@ -55,7 +53,7 @@ def _state(sub: PlanarModel, joints: list[str], joint_q, joint_v, pitch: float,
 
 
 def stance_base_state(sub: PlanarModel, joints: list[str], joint_q, joint_v, pitch: float,
-                      pitch_rate: float, sole: str = SOLE) -> SubsystemState:
+                      pitch_rate: float, sole: str = PROSTHESIS_SOLE) -> SubsystemState:
     """q̄, q̄̇ in prosthesis stance, the sole at the origin (its velocity zero).
 
     ``joints`` name the encoder joints of ``sub`` (e.g. ["prosthesis_knee"]),
@@ -63,11 +61,9 @@ def stance_base_state(sub: PlanarModel, joints: list[str], joint_q, joint_v, pit
     the socket's pitch about world +y and its rate.
     """
     q, v = _state(sub, joints, joint_q, joint_v, pitch, pitch_rate)
-    sub.set_state(q, v)
-    p_sole = sub.point_position(sole)
+    p_sole = sub.point_position(q, sole)
     q[sub.q_index("base_x")], q[sub.q_index("base_z")] = -p_sole
-    sub.set_state(q, v)
-    J = sub.point_jacobian(sole)
+    J = sub.point_jacobian(q, sole)
     xz = [sub.v_index("base_x"), sub.v_index("base_z")]
     v[xz] = -np.linalg.solve(J[:, xz], J @ v)  # v[xz] is still zero here
     return SubsystemState(q, v)
@@ -86,7 +82,7 @@ def base_xz(sub: PlanarModel, state: SubsystemState) -> np.ndarray:
 
 
 def flat_foot_pitch(sub: PlanarModel, joints: list[str], joint_q, joint_v,
-                    foot: str = FOOT) -> tuple[float, float]:
+                    foot: str = PROSTHESIS_FOOT) -> tuple[float, float]:
     """The base pitch and rate that make ``foot`` level and still in rotation.
 
     The paper's hardware assumption (§IV): the foot flat on the ground, so
@@ -99,7 +95,6 @@ def flat_foot_pitch(sub: PlanarModel, joints: list[str], joint_q, joint_v,
     if not sub.has_joint("prosthesis_ankle"):
         raise ValueError("a flat-foot base pitch needs the ankle joint (model without one)")
     q, v = _state(sub, joints, joint_q, joint_v, 0.0, 0.0)
-    sub.set_state(q, v)
-    omega = sub.frame_twist_jacobian(foot)[2] @ v
-    return -sub.frame_pitch(foot), -float(omega)
+    omega = sub.frame_twist_jacobian(q, foot)[2] @ v
+    return -sub.frame_pitch(q, foot), -float(omega)
 

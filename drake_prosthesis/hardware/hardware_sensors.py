@@ -60,10 +60,9 @@ from drake_prosthesis.hardware.base_kinematics import (
 from drake_prosthesis.hardware.encoder import encoder_counts, joint_angle, joint_resolution
 from drake_prosthesis.hardware.faults import FaultConfig
 from drake_prosthesis.hardware.hardware_config import HardwareConfig
+from drake_prosthesis.models.names import PROSTHESIS_JOINTS, PS, SOCKET_FRAME
 from drake_prosthesis.models.params import ProsthesisParams
-from drake_prosthesis.plant.hybrid_plant import PS
 from drake_prosthesis.plant.planar_model import PlanarModel
-from drake_prosthesis.plant.subsystem import PROSTHESIS_JOINTS, SOCKET_FRAME
 
 #: Fraction of a period within which a time counts as the next tick.
 _TICK_TOLERANCE = 1e-6
@@ -230,12 +229,13 @@ class HardwareSensors(LeafSystem):
         domain = switch[0]
 
         # IMU on the socket, and the swing phase from the full state (see above).
-        self.full.set_state(q, v)
-        pitch = self.full.frame_pitch(SOCKET_FRAME) + noise[nj]
-        pitch_rate = float(self.full.frame_twist_jacobian(SOCKET_FRAME)[2] @ v) + noise[nj + 1]
+        pitch = self.full.frame_pitch(q, SOCKET_FRAME) + noise[nj]
+        pitch_rate = (float(self.full.frame_twist_jacobian(q, SOCKET_FRAME)[2] @ v)
+                      + noise[nj + 1])
         if self.faults.active("imu-nan", t, self.period):
             pitch = pitch_rate = np.nan
-        p = phase(self.full, self.pns.stance_foot, self.pns.theta_plus, self.pns.theta_minus, v)
+        p = phase(self.full, q, v, self.pns.stance_foot, self.pns.theta_plus,
+                  self.pns.theta_minus)
 
         x_bar, held = self._base_state(domain, angles, joint_v, pitch, pitch_rate, last)
         return Sample(t=t, counts=counts, read_t=read_t, joint_velocity=joint_v, switch=switch,

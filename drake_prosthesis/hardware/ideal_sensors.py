@@ -44,6 +44,6 @@ class IdealSensors(LeafSystem):
 
     def _phase(self, context, output: BasicVector) -> None:
         q, v = self._qv(context)
-        self.full.set_state(q, v)
-        p = phase(self.full, self.pns.stance_foot, self.pns.theta_plus, self.pns.theta_minus, v)
+        p = phase(self.full, q, v, self.pns.stance_foot, self.pns.theta_plus,
+                  self.pns.theta_minus)
         output.SetFromVector([p.tau, p.tau_dot])

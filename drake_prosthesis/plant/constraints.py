@@ -3,8 +3,8 @@
 Three kinds cover the paper's models: the interface q_f held rigid (its
 multiplier is the interaction force F_f), a foot point pinned to the ground
 (its multiplier is the contact force λ_g), and a locked joint. Each returns
-its residual h, its Jacobian J_h and the bias J̇_h q̇ at the model's current
-state.
+its residual h, its Jacobian J_h and the bias J̇_h q̇ at the state (q, q̇) it is
+given.
 """
 
 from __future__ import annotations
@@ -13,10 +13,8 @@ import dataclasses as dc
 
 import numpy as np
 
+from drake_prosthesis.models.names import INTERFACE_JOINTS
 from drake_prosthesis.plant.planar_model import PlanarModel
-
-#: The three 1-DOF joints of the interface q_f (model_generation).
-INTERFACE_JOINTS = ("socket_x", "socket_z", "socket_pitch")
 
 
 @dc.dataclass(frozen=True)
@@ -52,7 +50,7 @@ class PointContact:
         return len(self.axes)
 
     def evaluate(self, model: PlanarModel, q: np.ndarray, v: np.ndarray):
-        p, J, Jdot_v = model.point_kinematics(self.frame)
+        p, J, Jdot_v = model.point_kinematics(q, v, self.frame)
         h = p - np.asarray(self.anchor, dtype=float)
         if self.axes == "xz":
             return h, J, Jdot_v
@@ -91,7 +89,7 @@ class StackedConstraints:
 
 def stack(model: PlanarModel, constraints: list[HolonomicConstraint], q: np.ndarray,
           v: np.ndarray) -> StackedConstraints:
-    """Evaluates and stacks ``constraints`` (the model must be at (q, v))."""
+    """Evaluates and stacks ``constraints`` at (q, v)."""
     hs, Js, bs, rows, start = [], [], [], {}, 0
     for c in constraints:
         h, J, b = c.evaluate(model, q, v)

@@ -43,8 +43,21 @@ class ConstrainedSolution:
 
 
 def dynamics_terms(model: PlanarModel, q: np.ndarray, v: np.ndarray) -> DynamicsTerms:
-    model.set_state(q, v)
-    return DynamicsTerms(model.mass_matrix(), model.bias(), model.B)
+    return DynamicsTerms(model.mass_matrix(q), model.bias(q, v), model.B)
+
+
+def solve_kkt(D: np.ndarray, J: np.ndarray, top: np.ndarray, bottom: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """(x, λ) with [D −Jᵀ; J 0][x; λ] = [top; bottom]: eq. 1-2 solved together for
+    (q̈, λ_h), and the impact map's (q̇⁺, Λ). ``top``/``bottom`` may have columns
+    (several right-hand sides at once)."""
+    n, m = D.shape[0], J.shape[0]
+    kkt = np.zeros((n + m, n + m))
+    kkt[:n, :n] = D
+    kkt[:n, n:] = -J.T
+    kkt[n:, :n] = J
+    sol = np.linalg.solve(kkt, np.concatenate([top, bottom]))
+    return sol[:n], sol[n:]
 
 
 def solve_constrained(model: PlanarModel, constraints: list[HolonomicConstraint],
@@ -54,20 +67,14 @@ def solve_constrained(model: PlanarModel, constraints: list[HolonomicConstraint]
     """q̈ and λ_h from [D −J_hᵀ; J_h 0][q̈; λ_h] = [B u − H + τ_ext; −J̇_h q̇ − stab]."""
     terms = dynamics_terms(model, q, v)
     c = stack(model, constraints, q, v)
-    n, m = model.nv, c.J.shape[0]
     rhs_c = -c.Jdot_v
-    if baumgarte_rate > 0.0 and m:
+    if baumgarte_rate > 0.0 and c.J.shape[0]:
         a = baumgarte_rate
         rhs_c = rhs_c - 2.0 * a * (c.J @ v) - a * a * c.h
-    kkt = np.zeros((n + m, n + m))
-    kkt[:n, :n] = terms.D
-    kkt[:n, n:] = -c.J.T
-    kkt[n:, :n] = c.J
     generalized = terms.B @ u - terms.H
     if external is not None:
         generalized = generalized + external
-    sol = np.linalg.solve(kkt, np.concatenate([generalized, rhs_c]))
-    return ConstrainedSolution(sol[:n], sol[n:], c)
+    return ConstrainedSolution(*solve_kkt(terms.D, c.J, generalized, rhs_c), c)
 
 
 def constraint_force_eq3(terms: DynamicsTerms, c: StackedConstraints, u: np.ndarray
@@ -97,24 +104,18 @@ def affine_in_torque(model: PlanarModel, constraints: list[HolonomicConstraint],
     Computed once per state and constraint set (the human controller and the F_f
     oracle both need it at the same tick); the arrays are read-only.
     """
-    model.set_state(q, v)
     return model.memoized(("affine_in_torque", tuple(constraints)),
-                          lambda: _affine_in_torque(model, constraints, q, v))
+                          lambda: _affine_in_torque(model, constraints, q, v), q, v)
 
 
 def _affine_in_torque(model: PlanarModel, constraints: list[HolonomicConstraint],
                       q: np.ndarray, v: np.ndarray) -> AffineResponse:
     terms = dynamics_terms(model, q, v)
     c = stack(model, constraints, q, v)
-    n, m = model.nv, c.J.shape[0]
-    kkt = np.zeros((n + m, n + m))
-    kkt[:n, :n] = terms.D
-    kkt[:n, n:] = -c.J.T
-    kkt[n:, :n] = c.J
-    rhs = np.zeros((n + m, terms.B.shape[1] + 1))
-    rhs[:n, :-1] = terms.B
-    rhs[:n, -1] = -terms.H
-    rhs[n:, -1] = -c.Jdot_v
-    sol = np.linalg.solve(kkt, rhs)
-    sol.flags.writeable = False  # shared by the callers at this state
-    return AffineResponse(sol[:n, :-1], sol[:n, -1], sol[n:, :-1], sol[n:, -1], c)
+    m, nu = c.J.shape[0], terms.B.shape[1]
+    top = np.column_stack([terms.B, -terms.H])       # columns: per u, then the drift
+    bottom = np.zeros((m, nu + 1))
+    bottom[:, -1] = -c.Jdot_v
+    x, lam = solve_kkt(terms.D, c.J, top, bottom)
+    x.flags.writeable = lam.flags.writeable = False  # shared by the callers at this state
+    return AffineResponse(x[:, :-1], x[:, -1], lam[:, :-1], lam[:, -1], c)

@@ -32,13 +32,16 @@ from pydrake.systems.framework import (
     WitnessFunctionDirection,
 )
 
+from drake_prosthesis.common.errors import UserError
+
+# DOMAINS, PS, PNS are also importable from here (their home is models.names).
+from drake_prosthesis.models.names import DOMAINS as DOMAINS
+from drake_prosthesis.models.names import PNS, PS
 from drake_prosthesis.plant.constraints import InterfaceConstraint, PointContact
 from drake_prosthesis.plant.dynamics import ConstrainedSolution, solve_constrained
 from drake_prosthesis.plant.impact_map import impact_map
 from drake_prosthesis.plant.planar_model import PlanarModel
 
-DOMAINS = ("ps", "pns")
-PS, PNS = 0, 1
 HybridState = namedview("HybridState", ["domain", "stance_x", "stance_z", "steps", "fell",
                                         "t_last_impact", "t_fall", "fall_cause"])
 #: What a fall is, in the order of ``fall_cause``: the hip (torso frame
@@ -62,11 +65,22 @@ class PlantConfig:
     fall_hip_height_fraction: float = 0.6
 
     def validate(self, path: str) -> None:
-        from drake_prosthesis.common.errors import UserError
         if self.min_step_length_m < 0 or self.baumgarte_rate < 0:
             raise UserError(f"{path}min_step_length_m and baumgarte_rate must be >= 0")
         if not 0 < self.fall_hip_height_fraction < 1:
             raise UserError(f"{path}fall_hip_height_fraction must lie in (0, 1)")
+
+
+def actuator_split(model: PlanarModel) -> tuple[list[int], list[int]]:
+    """The columns of B that are the human's (u_r) and the prosthesis's (u_s)."""
+    names = model.actuator_names()
+    prosthesis = [i for i, n in enumerate(names) if n.startswith("prosthesis_")]
+    return [i for i in range(len(names)) if i not in prosthesis], prosthesis
+
+
+def domain_constraints(feet: dict[int, str], domain: int, anchor) -> list:
+    """The holonomic constraints of a domain: interface, then stance foot at ``anchor``."""
+    return [InterfaceConstraint(), PointContact(feet[domain], tuple(anchor))]
 
 
 class HumanProsthesisPlant(LeafSystem):
@@ -86,10 +100,9 @@ class HumanProsthesisPlant(LeafSystem):
         self.model = model
         self.config = config or PlantConfig()
         names = model.actuator_names()
-        self.human_actuators = [n for n in names if not n.startswith("prosthesis_")]
-        self.prosthesis_actuators = [n for n in names if n.startswith("prosthesis_")]
-        self._u_r_idx = [names.index(n) for n in self.human_actuators]
-        self._u_s_idx = [names.index(n) for n in self.prosthesis_actuators]
+        self._u_r_idx, self._u_s_idx = actuator_split(model)
+        self.human_actuators = [names[i] for i in self._u_r_idx]
+        self.prosthesis_actuators = [names[i] for i in self._u_s_idx]
         self.feet = {PS: f"prosthesis_{self.config.contact_point}",
                      PNS: f"left_{self.config.contact_point}"}
         self.nq, self.nv = model.nq, model.nv
@@ -140,23 +153,27 @@ class HumanProsthesisPlant(LeafSystem):
 
     def constraints(self, domain: int, anchor) -> list:
         """The holonomic constraints of a domain: interface, then stance foot."""
-        return [InterfaceConstraint(), PointContact(self.feet[domain], tuple(anchor))]
+        return domain_constraints(self.feet, domain, anchor)
+
+    def constraints_per_domain(self) -> dict[int, list]:
+        """Each domain's constraints with the stance foot anchored at the origin: their
+        J_h and J̇_h q̇ (all that feedback linearization needs) do not depend on the
+        anchor, so a controller can hold these."""
+        return {d: self.constraints(d, (0.0, 0.0)) for d in (PS, PNS)}
 
     def set_initial_state(self, context, q: np.ndarray, v: np.ndarray, domain: int) -> None:
         """Sets (q, q̇) and anchors the stance foot where it is."""
         context.SetContinuousState(np.concatenate([q, v]))
-        self.model.set_state(q, v)
         h = HybridState(np.zeros(len(HybridState._fields)))
         h.domain = domain
-        h.stance_x, h.stance_z = self.model.point_position(self.feet[domain])
+        h.stance_x, h.stance_z = self.model.point_position(q, self.feet[domain])
         context.SetDiscreteState(0, h[:])
 
     def _standing_hip_height(self) -> float:
         """Hip above the sole with every joint at zero (standing straight)."""
         q = np.zeros(self.nq)
-        self.model.set_state(q, np.zeros(self.nv))
-        return float(self.model.point_position("torso")[1]
-                     - self.model.point_position(self.feet[PS])[1])
+        return float(self.model.point_position(q, "torso")[1]
+                     - self.model.point_position(q, self.feet[PS])[1])
 
     # --- dynamics ------------------------------------------------------------
     def _calc_solution(self, context, value) -> None:
@@ -206,10 +223,9 @@ class HumanProsthesisPlant(LeafSystem):
         return [self._strike, self._fall]
 
     def swing_and_stance(self, context) -> tuple[np.ndarray, np.ndarray]:
-        q, v = self.qv(context)
+        q, _ = self.qv(context)
         h = self.hybrid(context)
-        self.model.set_state(q, v)
-        swing = self.model.point_position(self.feet[1 - int(h.domain)])
+        swing = self.model.point_position(q, self.feet[1 - int(h.domain)])
         return swing, np.array([h.stance_x, h.stance_z])
 
     def _strike_guard(self, context) -> float:
@@ -222,8 +238,7 @@ class HumanProsthesisPlant(LeafSystem):
         q, v_minus = self.qv(context)
         h = self.hybrid(context)
         new = 1 - int(h.domain)
-        self.model.set_state(q, v_minus)
-        anchor = self.model.point_position(self.feet[new])
+        anchor = self.model.point_position(q, self.feet[new])
         result = impact_map(self.model, self.constraints(new, anchor), q, v_minus)
         state.get_mutable_continuous_state().SetFromVector(np.concatenate([q, result.v_plus]))
         h.domain, (h.stance_x, h.stance_z) = new, anchor
@@ -233,11 +248,10 @@ class HumanProsthesisPlant(LeafSystem):
 
     def fall_margins(self, context) -> np.ndarray:
         """Heights above their limits, in the order of FALL_CAUSES (≤ 0: fallen)."""
-        q, v = self.qv(context)
-        self.model.set_state(q, v)
-        hip = self.model.point_position("torso")[1]
+        q, _ = self.qv(context)
+        hip = self.model.point_position(q, "torso")[1]
         hip_limit = self.config.fall_hip_height_fraction * self.standing_hip_height
-        shoulder, left_knee, prosthesis_knee = (self.model.point_position(p)[1]
+        shoulder, left_knee, prosthesis_knee = (self.model.point_position(q, p)[1]
                                                 for p in FALL_POINTS)
         return np.array([hip - hip_limit, shoulder - hip_limit, left_knee, prosthesis_knee])
 

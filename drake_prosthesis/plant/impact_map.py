@@ -17,6 +17,7 @@ import dataclasses as dc
 import numpy as np
 
 from drake_prosthesis.plant.constraints import HolonomicConstraint, stack
+from drake_prosthesis.plant.dynamics import solve_kkt
 from drake_prosthesis.plant.planar_model import PlanarModel
 
 
@@ -30,13 +31,7 @@ class ImpactResult:
 def impact_map(model: PlanarModel, constraints_after: list[HolonomicConstraint],
                q: np.ndarray, v_minus: np.ndarray) -> ImpactResult:
     """Post-impact velocity and impulse for the constraints active after impact."""
-    model.set_state(q, v_minus)
-    D = model.mass_matrix()
+    D = model.mass_matrix(q)
     c = stack(model, constraints_after, q, v_minus)
-    n, m = model.nv, c.J.shape[0]
-    kkt = np.zeros((n + m, n + m))
-    kkt[:n, :n] = D
-    kkt[:n, n:] = -c.J.T
-    kkt[n:, :n] = c.J
-    sol = np.linalg.solve(kkt, np.concatenate([D @ v_minus, np.zeros(m)]))
-    return ImpactResult(sol[:n], sol[n:], c.rows)
+    v_plus, impulse = solve_kkt(D, c.J, D @ v_minus, np.zeros(c.J.shape[0]))
+    return ImpactResult(v_plus, impulse, c.rows)

@@ -1,14 +1,18 @@
 """A planar (x-z, pitch about y) model loaded into a continuous MultibodyPlant.
 
 The plant is the model the dynamics are read from; it is never stepped.
-``PlanarModel`` keeps one plant context, created once and set to each
-query's state, and looks coordinates, actuators and points up by name.
+``PlanarModel`` looks coordinates, actuators and points up by name and
+answers every state-dependent query at the state it is given: ``mass_matrix(q)``,
+``bias(q, v)``, ``point_kinematics(q, v, frame)``, ... No query depends on an
+earlier call, so a system evaluates its own model from its own inputs.
 
-Every state-dependent quantity (D, H, a point's position, Jacobian and bias)
-is computed by Drake at most once per state: ``set_state`` to a new state
-clears a small memo, so the phase variable, the stance-foot constraint, the
-human controller and the oracle that ask for the same sole Jacobian at the
-same state share one Drake call. Memoized arrays are returned read-only.
+Each quantity is computed by Drake at most once per state: the model keeps
+one plant context and two small memos, one for what depends on q alone (D, a
+point's position and Jacobian, a frame's pitch) and one for what also depends
+on q̇ (H, J̇ q̇); a query at a new q clears both, at the same q and a new q̇
+only the second. So the phase variable, the stance-foot constraint and the
+QP that ask for the same sole Jacobian at the same state share one Drake
+call. Memoized arrays are returned read-only.
 """
 
 from __future__ import annotations
@@ -22,11 +26,7 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 
-#: Rows of a 3-D translational vector kept in the sagittal plane.
-XZ = [0, 2]
-#: Row of a 3-D angular vector for pitch.
-PITCH = 1
-
+from drake_prosthesis.models.names import PITCH, XZ
 
 #: A frame's origin (a constant offset for Drake's point queries).
 _ORIGIN = np.zeros(3)
@@ -59,11 +59,12 @@ class PlanarModel:
         self.nv = self.plant.num_velocities()
         self.B = self.plant.MakeActuationMatrix()
         self.world = self.plant.world_frame()
-        self._q = np.full(self.nq, np.nan)
-        self._v = np.full(self.nv, np.nan)
         self._frames: dict = {}
-        self._memo: dict[Hashable, Any] = {}
-        self._state_key: tuple[bytes, bytes] | None = None
+        # The context's state (as bytes) and the memos of what depends on q, on (q, v).
+        self._q_key: bytes | None = None
+        self._v_key: bytes | None = None
+        self._memo_q: dict[Hashable, Any] = {}
+        self._memo_v: dict[Hashable, Any] = {}
         self._q_index: dict[str, int] = {}
         self._v_index: dict[str, int] = {}
         self._indices: dict[tuple[str, ...], tuple[np.ndarray, np.ndarray]] = {}
@@ -108,101 +109,130 @@ class PlanarModel:
         return self._frames[name]
 
     # --- state -------------------------------------------------------------
-    def set_state(self, q: np.ndarray, v: np.ndarray) -> None:
-        """Sets the shared plant context; a no-op when the state is unchanged."""
+    def _at(self, q: np.ndarray, v: np.ndarray | None = None) -> dict[Hashable, Any]:
+        """The context set to q (and v), and the memo of what depends on that much.
+
+        Exact comparison of the bytes (cheaper than ``array_equal``): a query at
+        the same q and v as the last reuses everything computed there.
+        """
         q = np.asarray(q, dtype=float)
+        key = q.tobytes()
+        if key != self._q_key:
+            self.plant.SetPositions(self.context, q)
+            self._q_key = key
+            self._memo_q.clear()
+            self._memo_v.clear()
+        if v is None:
+            return self._memo_q
         v = np.asarray(v, dtype=float)
-        key = (q.tobytes(), v.tobytes())  # exact comparison, cheaper than array_equal
-        if key != self._state_key:
-            self._state_key = key
-            self._q, self._v = q.copy(), v.copy()
-            self.plant.SetPositions(self.context, self._q)
-            self.plant.SetVelocities(self.context, self._v)
-            self._memo.clear()
+        key = v.tobytes()
+        if key != self._v_key:
+            self.plant.SetVelocities(self.context, v)
+            self._v_key = key
+            self._memo_v.clear()
+        return self._memo_v
 
-    def invalidate(self) -> None:
-        """Forgets the state; call after writing ``self.context`` directly."""
-        self._state_key = None
-        self._memo.clear()
+    def context_at(self, q: np.ndarray, v: np.ndarray | None = None):
+        """The plant context at q (and v), for a Drake query this class does not wrap.
 
-    def memoized(self, key: Hashable, compute: Callable[[], Any]) -> Any:
-        """``compute()`` at the current state, computed once until the state changes.
+        Only read it, and only until the next query at another state: it is the
+        model's one context. Without ``v`` its velocities are unspecified.
+        """
+        self._at(q, v)
+        return self.context
+
+    def memoized(self, key: Hashable, compute: Callable[[], Any], q: np.ndarray,
+                 v: np.ndarray | None = None) -> Any:
+        """``compute()`` at q (or at (q, v) when it depends on q̇ too), computed once
+        per state.
 
         Arrays (also inside a tuple) are made read-only, so that a caller cannot
         alter what the next caller at the same state receives.
         """
+        memo = self._at(q, v)
         try:
-            return self._memo[key]
+            return memo[key]
         except KeyError:
-            value = self._memo[key] = _read_only(compute())
+            value = memo[key] = _read_only(compute())
             return value
 
     # --- dynamics terms (paper eq. 1) ----------------------------------------
-    def mass_matrix(self) -> np.ndarray:
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """D(q) (read-only)."""
-        return self.memoized("D", lambda: self.plant.CalcMassMatrix(self.context))
+        return self.memoized("D", lambda: self.plant.CalcMassMatrix(self.context), q)
 
-    def bias(self) -> np.ndarray:
+    def bias(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """H(q, q̇): Coriolis, centrifugal and gravity terms, D q̈ + H = B u + ...
         (read-only)."""
         return self.memoized("H", lambda: self.plant.CalcBiasTerm(self.context)
-                             - self.plant.CalcGravityGeneralizedForces(self.context))
+                             - self.plant.CalcGravityGeneralizedForces(self.context), q, v)
 
-    def energy(self) -> float:
-        return (self.plant.CalcKineticEnergy(self.context)
-                + self.plant.CalcPotentialEnergy(self.context))
+    def energy(self, q: np.ndarray, v: np.ndarray) -> float:
+        c = self.context_at(q, v)
+        return self.plant.CalcKineticEnergy(c) + self.plant.CalcPotentialEnergy(c)
 
-    def kinetic_energy(self) -> float:
-        return self.plant.CalcKineticEnergy(self.context)
+    def kinetic_energy(self, q: np.ndarray, v: np.ndarray) -> float:
+        return self.plant.CalcKineticEnergy(self.context_at(q, v))
 
     # --- points ------------------------------------------------------------
-    def point_position(self, frame: str, offset=None) -> np.ndarray:
+    def point_position(self, q: np.ndarray, frame: str, offset=None) -> np.ndarray:
         """(x, z) of a point fixed in ``frame`` (its origin, or ``offset`` in it), in
         the world."""
         if offset is not None:
-            return self.plant.CalcPointsPositions(self.context, self.frame(frame),
+            return self.plant.CalcPointsPositions(self.context_at(q), self.frame(frame),
                                                   np.asarray(offset, float), self.world)[XZ, 0]
-        kinematics = self._memo.get(("kinematics", frame))
-        if kinematics is not None:
-            return kinematics[0].copy()
-        return self.memoized(("p", frame), lambda: self.plant.CalcPointsPositions(
-            self.context, self.frame(frame), _ORIGIN, self.world)[::2, 0]).copy()
+        return self._origin(q, frame).copy()
 
-    def point_kinematics(self, frame: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _origin(self, q: np.ndarray, frame: str) -> np.ndarray:
+        """(x, z) of the frame origin (read-only, once per q)."""
+        return self.memoized(("p", frame), lambda: self.plant.CalcPointsPositions(
+            self.context, self.frame(frame), _ORIGIN, self.world)[::2, 0], q)
+
+    def _origin_jacobian(self, q: np.ndarray, frame: str) -> np.ndarray:
+        """Rows x, z of ∂p/∂q̇ of the frame origin (read-only, once per q)."""
+        return self.memoized(("J", frame), lambda: self.plant.CalcJacobianTranslationalVelocity(
+            self.context, JacobianWrtVariable.kV, self.frame(frame), _ORIGIN, self.world,
+            self.world)[::2], q)
+
+    def _origin_bias(self, q: np.ndarray, v: np.ndarray, frame: str) -> np.ndarray:
+        """Rows x, z of J̇ q̇ of the frame origin (read-only, once per (q, v))."""
+        return self.memoized(
+            ("Jdot_v", frame), lambda: self.plant.CalcBiasTranslationalAcceleration(
+                self.context, JacobianWrtVariable.kV, self.frame(frame), _ORIGIN, self.world,
+                self.world)[::2, 0], q, v)
+
+    def point_kinematics(self, q: np.ndarray, v: np.ndarray, frame: str
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(x, z), the rows x, z of ∂p/∂q̇ and J̇ q̇ of the frame origin, in the world.
 
-        One memo entry for the three (read-only; computed once per state): the
-        phase variable, the stance-foot constraint and J̄_h all need them.
+        Read-only, each computed once per state: the phase variable, the
+        stance-foot constraint and J̄_h all need them.
         """
-        key = ("kinematics", frame)
-        if key not in self._memo:
-            F, c, W = self.frame(frame), self.context, self.world
-            p = self.plant.CalcPointsPositions(c, F, _ORIGIN, W)
-            J = self.plant.CalcJacobianTranslationalVelocity(c, JacobianWrtVariable.kV, F,
-                                                             _ORIGIN, W, W)
-            a = self.plant.CalcBiasTranslationalAcceleration(c, JacobianWrtVariable.kV, F,
-                                                             _ORIGIN, W, W)
-            self._memo[key] = _read_only((p[::2, 0], J[::2], a[::2, 0]))  # rows x, z
-        return self._memo[key]
+        return (self._origin(q, frame), self._origin_jacobian(q, frame),
+                self._origin_bias(q, v, frame))
 
-    def point_jacobian(self, frame: str, axes: str = "xz") -> np.ndarray:
+    def point_jacobian(self, q: np.ndarray, frame: str, axes: str = "xz") -> np.ndarray:
         """Rows of ∂p/∂q̇ for the frame origin along world ``axes``."""
-        return self.point_kinematics(frame)[1][_xz_rows(axes)]
+        return self._origin_jacobian(q, frame)[_xz_rows(axes)]
 
-    def point_bias_acceleration(self, frame: str, axes: str = "xz") -> np.ndarray:
+    def point_bias_acceleration(self, q: np.ndarray, v: np.ndarray, frame: str,
+                                axes: str = "xz") -> np.ndarray:
         """J̇ q̇ for the frame origin along world ``axes``."""
-        return self.point_kinematics(frame)[2][_xz_rows(axes)]
+        return self._origin_bias(q, v, frame)[_xz_rows(axes)]
 
-    def point_velocity(self, frame: str, axes: str = "xz") -> np.ndarray:
-        return self.point_jacobian(frame, axes) @ self._v
+    def point_velocity(self, q: np.ndarray, v: np.ndarray, frame: str, axes: str = "xz"
+                       ) -> np.ndarray:
+        return self.point_jacobian(q, frame, axes) @ np.asarray(v, dtype=float)
 
-    def frame_pitch(self, frame: str) -> float:
+    def frame_pitch(self, q: np.ndarray, frame: str) -> float:
         """Pitch of ``frame`` about world +y (the base-pitch convention)."""
-        R = self.plant.CalcRelativeRotationMatrix(self.context, self.world, self.frame(frame))
+        R = self.plant.CalcRelativeRotationMatrix(self.context_at(q), self.world,
+                                                  self.frame(frame))
         m = R.matrix()
         return float(np.arctan2(m[0, 2], m[0, 0]))
 
-    def frame_twist_jacobian(self, frame: str, expressed_in: str | None = None) -> np.ndarray:
+    def frame_twist_jacobian(self, q: np.ndarray, frame: str, expressed_in: str | None = None
+                             ) -> np.ndarray:
         """Rows (v_x, v_z, ω_y) of the frame's spatial velocity Jacobian.
 
         Expressed in the world, or in ``expressed_in`` (for wrenches given in
@@ -212,18 +242,19 @@ class PlanarModel:
         J = self.memoized(("twist", frame, expressed_in),
                           lambda: self.plant.CalcJacobianSpatialVelocity(
                               self.context, JacobianWrtVariable.kV, self.frame(frame),
-                              _ORIGIN, self.world, E))
+                              _ORIGIN, self.world, E), q)
         return J[[3, 5, PITCH]]
 
-    def frame_bias_acceleration(self, frame: str) -> np.ndarray:
+    def frame_bias_acceleration(self, q: np.ndarray, v: np.ndarray, frame: str) -> np.ndarray:
         """(a_x, a_z, α_y) of the frame origin at zero v̇, in the world."""
         A = self.plant.CalcBiasSpatialAcceleration(
-            self.context, JacobianWrtVariable.kV, self.frame(frame), np.zeros(3), self.world,
-            self.world)
+            self.context_at(q, v), JacobianWrtVariable.kV, self.frame(frame), _ORIGIN,
+            self.world, self.world)
         return np.array([A.translational()[0], A.translational()[2], A.rotational()[PITCH]])
 
-    def spatial_momentum_about(self, point_xz: np.ndarray) -> np.ndarray:
+    def spatial_momentum_about(self, q: np.ndarray, v: np.ndarray, point_xz: np.ndarray
+                               ) -> np.ndarray:
         """(L_y, p_x, p_z): angular momentum about a world point and linear momentum."""
         p = np.array([point_xz[0], 0.0, point_xz[1]])
-        h = self.plant.CalcSpatialMomentumInWorldAboutPoint(self.context, p)
+        h = self.plant.CalcSpatialMomentumInWorldAboutPoint(self.context_at(q, v), p)
         return np.array([h.rotational()[PITCH], h.translational()[0], h.translational()[2]])

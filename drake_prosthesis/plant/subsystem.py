@@ -16,12 +16,14 @@ import dataclasses as dc
 
 import numpy as np
 
+from drake_prosthesis.models.names import (
+    BASE_JOINTS,
+    PROSTHESIS_JOINTS,
+    PROSTHESIS_SOLE,
+    SOCKET_FRAME,
+)
 from drake_prosthesis.plant.constraints import PointContact, stack
 from drake_prosthesis.plant.planar_model import PlanarModel
-
-BASE_JOINTS = ("base_x", "base_z", "base_pitch")
-SOCKET_FRAME = "prosthesis_thigh"
-PROSTHESIS_JOINTS = ("prosthesis_knee", "prosthesis_ankle")
 
 
 @dc.dataclass
@@ -43,10 +45,9 @@ class ProsthesisSubsystem:
 
     def interaction_jacobian(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """J̄_f(q̄): 3 × η̄, rows (F_x, F_z, M_y) in the socket frame."""
-        self.model.set_state(q, v)
-        return self.model.frame_twist_jacobian(SOCKET_FRAME, expressed_in=SOCKET_FRAME)
+        return self.model.frame_twist_jacobian(q, SOCKET_FRAME, expressed_in=SOCKET_FRAME)
 
-    def stance_constraints(self, anchor=(0.0, 0.0), point: str = "prosthesis_sole"):
+    def stance_constraints(self, anchor=(0.0, 0.0), point: str = PROSTHESIS_SOLE):
         """The stance foot's holonomic constraint of eq. 5 (ps domain)."""
         return [PointContact(point, anchor)]
 
@@ -54,8 +55,7 @@ class ProsthesisSubsystem:
                           F_f: np.ndarray, stance: bool) -> np.ndarray:
         """D̄ q̈̄ + H̄ − B̄ u_s − J̄_hᵀ λ̄_h − J̄_fᵀ F_f (zero when eq. 4 holds)."""
         m = self.model
-        m.set_state(s.q, s.v)
-        r = m.mass_matrix() @ s.vdot + m.bias() - m.B @ u_s
+        r = m.mass_matrix(s.q) @ s.vdot + m.bias(s.q, s.v) - m.B @ u_s
         if stance:
             c = stack(m, self.stance_constraints(), s.q, s.v)
             r -= c.J.T @ lam_h
@@ -71,12 +71,11 @@ def subsystem_state_from_full(full: PlanarModel, sub: PlanarModel, q: np.ndarray
     joints are copied. This is the map the paper's eq. 4-5 are equivalent
     under; a prosthesis obtains the same numbers from its own sensors.
     """
-    full.set_state(q, v)
     qb = np.zeros(sub.nq)
     vb = np.zeros(sub.nv)
-    p = full.point_position(SOCKET_FRAME)
-    J = full.frame_twist_jacobian(SOCKET_FRAME)
-    base_q = [p[0], p[1], full.frame_pitch(SOCKET_FRAME)]
+    p = full.point_position(q, SOCKET_FRAME)
+    J = full.frame_twist_jacobian(q, SOCKET_FRAME)
+    base_q = [p[0], p[1], full.frame_pitch(q, SOCKET_FRAME)]
     base_v = J @ v
     for i, joint in enumerate(BASE_JOINTS):
         qb[sub.q_index(joint)] = base_q[i]
@@ -88,7 +87,7 @@ def subsystem_state_from_full(full: PlanarModel, sub: PlanarModel, q: np.ndarray
     ab = None
     if vdot is not None:
         ab = np.zeros(sub.nv)
-        base_a = J @ vdot + full.frame_bias_acceleration(SOCKET_FRAME)
+        base_a = J @ vdot + full.frame_bias_acceleration(q, v, SOCKET_FRAME)
         for i, joint in enumerate(BASE_JOINTS):
             ab[sub.v_index(joint)] = base_a[i]
         for joint in joints:

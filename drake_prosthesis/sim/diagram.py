@@ -137,8 +137,8 @@ def add_controllers(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: 
     controller = builder.AddNamedSystem("prosthesis_controller", (
         prosthesis_controller_factory(*args) if prosthesis_controller_factory
         else ProsthesisController(*args, faults=config.faults)))
-    human = builder.AddNamedSystem("human_controller",
-                                   HumanController(plant, gait, config.human))
+    human = builder.AddNamedSystem("human_controller", HumanController(
+        full_model(), plant.constraints_per_domain(), gait, config.human))
     truth = builder.AddNamedSystem("force_truth", ForceTruth(sub_model()))
 
     connect = builder.Connect
@@ -156,7 +156,7 @@ def add_controllers(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: 
     # ID-CLF-QP+F_f: F_f of eq. 3 under the full-order feedback-linearizing torque.
     if hasattr(controller, "clf"):
         oracle = builder.AddNamedSystem("interaction_force_oracle", InteractionForceOracle(
-            plant, gait, human, controller.clf))
+            full_model(), plant.constraints_per_domain(), gait, human, controller.clf))
         connect(plant.GetOutputPort("x"), oracle.GetInputPort("x"))
         connect(plant.GetOutputPort("domain"), oracle.GetInputPort("domain"))
         connect(oracle.GetOutputPort("F_f"), controller.GetInputPort("F_f"))

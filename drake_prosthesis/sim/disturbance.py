@@ -85,9 +85,8 @@ class TorsoPush(LeafSystem):
             return
         x = self.x_port.Eval(context)
         q, v = x[:self.model.nq], x[self.model.nq:]
-        self.model.set_state(q, v)
-        tau = phase(self.model, self.ps.stance_foot, self.ps.theta_plus, self.ps.theta_minus,
-                    v).tau
+        tau = phase(self.model, q, v, self.ps.stance_foot, self.ps.theta_plus,
+                    self.ps.theta_minus).tau
         if tau >= self.config.at_phase:
             discrete_state.get_mutable_vector(self._start).SetAtIndex(0, context.get_time())
 
@@ -98,6 +97,5 @@ class TorsoPush(LeafSystem):
             output.SetFromVector(np.zeros(self.model.nv))
             return
         x = self.x_port.Eval(context)
-        self.model.set_state(x[:self.model.nq], x[self.model.nq:])
-        J = self.model.point_jacobian(PUSH_FRAME, "xz")
+        J = self.model.point_jacobian(x[:self.model.nq], PUSH_FRAME, "xz")
         output.SetFromVector(J.T @ np.array([self.config.force_n, 0.0]))

@@ -34,6 +34,6 @@ class ForceTruth(LeafSystem):
         q, v = x[:self.nq], x[self.nq:]
         force = self.sub.interaction_jacobian(q, v).T @ self.F_f_port.Eval(context)
         if int(round(self.domain_port.Eval(context)[0])) == PS:
-            J = self.sub.model.point_jacobian("prosthesis_sole")
+            J = self.sub.model.point_jacobian(q, "prosthesis_sole")
             force = force + J.T @ self.lam_port.Eval(context)
         output.SetFromVector(force)

@@ -54,12 +54,10 @@ def gait_initial_state(plant: HumanProsthesisPlant, gait: Gait
             raise UserError(f"gait joint '{joint}' is not in the model {model.urdf.name}")
         q[model.q_index(joint)] = pns.guard_q[i]
         v[model.v_index(joint)] = pns.guard_v[i]
-    model.set_state(q, v)
-    foot = model.point_position(plant.feet[PS])
+    foot = model.point_position(q, plant.feet[PS])
     q[model.q_index("base_x")] -= foot[0]
     q[model.q_index("base_z")] -= foot[1]
-    model.set_state(q, v)
-    anchor = model.point_position(plant.feet[PS])
+    anchor = model.point_position(q, plant.feet[PS])
     v_plus = impact_map(model, plant.constraints(PS, anchor), q, v).v_plus
     return q, v_plus, PS
 
@@ -73,8 +71,7 @@ def initial_state(plant: HumanProsthesisPlant, pose: InitialPose
         q[model.q_index(joint)] = math.radians(getattr(pose, field))
     domain = DOMAINS.index(pose.domain)
     v = np.zeros(model.nv)
-    model.set_state(q, v)
-    foot = model.point_position(plant.feet[domain])
+    foot = model.point_position(q, plant.feet[domain])
     q[model.q_index("base_x")] -= foot[0]
     q[model.q_index("base_z")] -= foot[1]
     return q, v, domain

@@ -38,10 +38,9 @@ from pydrake.geometry import Cylinder, Meshcat, MeshcatCone, Rgba, Sphere
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
+from drake_prosthesis.models.names import SOCKET_FRAME
 from drake_prosthesis.plant.planar_model import PlanarModel
 
-#: The socket: F_f acts on the prosthesis at this body frame, expressed in it.
-SOCKET_FRAME = "prosthesis_thigh"
 CONTACT_RGBA = Rgba(0.1, 0.75, 0.25, 1.0)
 FORCE_RGBA = Rgba(0.85, 0.1, 0.75, 1.0)
 #: Arrows are drawn this far toward the camera (−y) so the legs do not hide them.
@@ -127,9 +126,9 @@ class ReplayOverlay(LeafSystem):
         domain = int(round(self.get_input_port(1).Eval(context)[0]))
         F_x, F_z, _ = self.get_input_port(2).Eval(context)
         model = self._model
-        model.set_state(x[: model.nq], x[model.nq:])
-        foot_x, foot_z = model.point_position(self._feet[domain])
-        X_WS = model.plant.CalcRelativeTransform(model.context, model.world,
+        q = x[: model.nq]
+        foot_x, foot_z = model.point_position(q, self._feet[domain])
+        X_WS = model.plant.CalcRelativeTransform(model.context_at(q), model.world,
                                                  model.frame(SOCKET_FRAME))
         force_world = X_WS.rotation() @ np.array([F_x, 0.0, F_z])
         origin = X_WS.translation() + [0.0, ARROW_Y_OFFSET_M, 0.0]
