@@ -19,7 +19,7 @@ from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 
 from drake_prosthesis.cli import main
 from drake_prosthesis.common.errors import UserError
-from drake_prosthesis.gait.bezier import bezier
+from drake_prosthesis.gait.bezier import bernstein_derivatives, bezier
 from drake_prosthesis.gait.gait_file import DEFAULT_GAIT_FILE, load_gait
 from drake_prosthesis.gait.phase_variable import phase
 from drake_prosthesis.gait_design.mocap import (
@@ -387,3 +387,7 @@ def test_bezier_power_basis_equals_bernstein():
         for s in np.linspace(0.0, 1.0, 21):
             for fast, ref in zip(curves.evaluate(s), curves.evaluate_bernstein(s), strict=True):
                 np.testing.assert_allclose(fast, ref, rtol=1e-10, atol=1e-9)
+            # The basis derivatives of the gait optimization: α b', α b'' are B', B''.
+            basis = bernstein_derivatives(curves.alpha.shape[1] - 1, s)
+            for b, ref in zip(basis, curves.evaluate_bernstein(s), strict=True):
+                np.testing.assert_allclose(curves.alpha @ b, ref, rtol=1e-10, atol=1e-9)

@@ -22,7 +22,9 @@ from drake_prosthesis.plant.constraints import stack
 from drake_prosthesis.plant.dynamics import solve_constrained, solve_kkt
 from drake_prosthesis.plant.hybrid_plant import PS
 from drake_prosthesis.plant.subsystem import ProsthesisSubsystem, subsystem_state_from_full
+from drake_prosthesis.sim.diagram import build_diagram
 from drake_prosthesis.sim.scenarios import ScenarioConfig
+from drake_prosthesis.sim.simulation import gait_initial_state
 
 
 @dc.dataclass
@@ -37,8 +39,6 @@ class TorqueAuthority:
 
 def torque_authority(config: ScenarioConfig, t: float, du: float = 1.0) -> TorqueAuthority:
     """Runs ``config`` with id-clf-qp-ff to time ``t`` (in ps) and compares ∂ÿ/∂u_s."""
-    from drake_prosthesis.sim.diagram import build_diagram
-    from drake_prosthesis.sim.simulation import gait_initial_state
 
     config = dc.replace(config, controller="id-clf-qp-ff")
     config.prosthesis = dc.replace(config.prosthesis, stance="id-clf-qp-ff")

@@ -7,12 +7,12 @@ the paper's claims as measured numbers with pass/fail, and the figures.
 from __future__ import annotations
 
 import dataclasses as dc
-import json
 import math
 from pathlib import Path
 
 import numpy as np
 
+from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.common.files import write_json, write_npz, write_text
 from drake_prosthesis.control.prosthesis_controller import diagnostic
 from drake_prosthesis.sim.scenarios import load_scenario
@@ -136,7 +136,7 @@ def run_compare(scenario: str, out_dir: Path, steps: int | None = None,
     """Runs every variant of ``scenario``; writes table, claims, logs and figures."""
     from tqdm import tqdm
 
-    from drake_prosthesis.common.errors import UserError
+    # matplotlib (heavy) is loaded only when figures are drawn, not by the CLI parser.
     from drake_prosthesis.viz.figures import comparison_figures
 
     if scenario not in VARIANTS:
@@ -157,7 +157,3 @@ def run_compare(scenario: str, out_dir: Path, steps: int | None = None,
         "claims": [dc.asdict(c) for c in claims]})
     comparison_figures(results, out_dir)
     return results, claims
-
-
-def load_compare(path: Path) -> dict:
-    return json.loads(Path(path).read_text())

@@ -7,8 +7,8 @@ The run figures (4a, 4b, 5, 6) come either from runs made here (every
 controller variant of ``compare``, with a progress bar; their logs are written
 to ``--out`` as ``<controller>.npz`` and ``<controller>.json``, the layout
 ``compare`` writes) or, with ``--log-dir``, from such saved logs. Fig. 3, the
-optimized outputs against the human data, is drawn by the gait command's own
-plotting function (``gait.command.fit_figure_png``) from a gait optimization
+optimized outputs against the human data, is drawn by the plotting function the
+gait command uses (``gait_design.fit_figure.fit_figure_png``) from a gait optimization
 solved here (``--gait-config`` takes ``GaitOptions`` fields, e.g.
 ``max_iterations: 4`` for a quick, unconverged look).
 
@@ -27,7 +27,15 @@ from pathlib import Path
 import numpy as np
 
 from drake_prosthesis.common.errors import UserError
-from drake_prosthesis.sim.simulation import SimulationResult
+from drake_prosthesis.common.files import atomic_write_bytes, write_json, write_npz
+from drake_prosthesis.common.report import format_summary
+from drake_prosthesis.experiments.compare import VARIANTS
+from drake_prosthesis.gait_design.fit_figure import fit_figure_png
+from drake_prosthesis.gait_design.mocap import load_human_gait
+from drake_prosthesis.gait_design.optimization import GaitProblem
+from drake_prosthesis.gait_design.options import load_options
+from drake_prosthesis.sim.scenarios import load_scenario
+from drake_prosthesis.sim.simulation import SimulationResult, simulate
 
 
 @dc.dataclass
@@ -53,7 +61,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def load_results(log_dir: Path, scenario: str | None = None) -> dict[str, SimulationResult]:
     """The runs saved in ``log_dir`` (or ``log_dir/scenario``), keyed by controller,
     in the order of ``compare.VARIANTS`` first."""
-    from drake_prosthesis.experiments.compare import VARIANTS
 
     log_dir = Path(log_dir)
     if not log_dir.is_dir():
@@ -88,10 +95,6 @@ def run_variants(scenario: str, steps: int | None, out_dir: Path | None = None,
     """Every controller variant of ``scenario``; logs saved to ``out_dir`` as compare does."""
     from tqdm import tqdm
 
-    from drake_prosthesis.common.files import write_json, write_npz
-    from drake_prosthesis.experiments.compare import VARIANTS
-    from drake_prosthesis.sim.scenarios import load_scenario
-    from drake_prosthesis.sim.simulation import simulate
 
     if scenario not in VARIANTS:
         raise UserError(f"figures knows scenarios {', '.join(VARIANTS)}, not '{scenario}'")
@@ -136,10 +139,6 @@ def fig3_gait_fit(out_dir: Path, gait_config: Path | None = None,
     """Fig. 3 from a gait optimization solved now, drawn by ``fit_figure_png``."""
     from tqdm import tqdm
 
-    from drake_prosthesis.common.files import atomic_write_bytes
-    from drake_prosthesis.gait_design.command import fit_figure_png, load_options
-    from drake_prosthesis.gait_design.mocap import load_human_gait
-    from drake_prosthesis.gait_design.optimization import GaitProblem
 
     options = load_options(gait_config, None)
     problem = GaitProblem(load_human_gait(None), options)
@@ -166,6 +165,7 @@ def fig3_gait_fit(out_dir: Path, gait_config: Path | None = None,
 def paper_figures(results: dict, out_dir: Path, gait_config: Path | None = None,
                   fig3: bool = True, progress: bool = True) -> list[FigureFile]:
     """Figs. 3, 4a, 4b, 5 (knee tracking against τ and against time) and 6."""
+    # matplotlib (heavy) is loaded only when figures are drawn, not by the CLI parser.
     from drake_prosthesis.viz import figures as f
 
     written = [fig3_gait_fit(out_dir, gait_config, progress)] if fig3 else []
@@ -182,7 +182,6 @@ def paper_figures(results: dict, out_dir: Path, gait_config: Path | None = None,
 
 
 def format_written(written: list[FigureFile], results: dict) -> str:
-    from drake_prosthesis.common.report import format_summary
 
     runs = {name: (f"{r.summary.get('steps_completed')} steps"
                    + (", fell" if r.summary.get("fell") else ""))

@@ -21,7 +21,9 @@ from pathlib import Path
 
 from drake_prosthesis.common.config_io import validate_tree
 from drake_prosthesis.common.errors import UserError
+from drake_prosthesis.common.files import write_json, write_text
 from drake_prosthesis.sim.scenarios import CONTROLLERS, ScenarioConfig, load_scenario
+from drake_prosthesis.sim.simulation import simulate
 
 #: The push of the push case: forward, at the shoulder, mid-stance of the
 #: second prosthesis stance (after 2 steps), 100 N for 0.1 s (10 N s).
@@ -82,7 +84,6 @@ def run_robustness(scenario: str, steps: int, controllers: tuple[str, ...],
     """Every case × controller; {case: {controller: summary or None}}."""
     from tqdm import tqdm
 
-    from drake_prosthesis.sim.simulation import simulate
 
     results: dict[str, dict] = {case: {} for case in cases}
     runs = [(case, c) for case in cases for c in controllers]
@@ -139,7 +140,6 @@ def _names(text: str | None, valid, what: str) -> tuple[str, ...]:
 
 
 def run(args) -> int:
-    from drake_prosthesis.common.files import write_json, write_text
 
     if args.scenario not in CONTROLLERS:
         raise UserError(f"unknown scenario '{args.scenario}' (valid: {', '.join(CONTROLLERS)})")

@@ -20,6 +20,21 @@ def bernstein(degree: int, s: float) -> np.ndarray:
     return binom * s**k * (1.0 - s) ** (degree - k)
 
 
+def bernstein_derivatives(degree: int, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The Bernstein basis at s and its first two s-derivatives (degree ≥ 2), so that
+    B = α b, B' = α b', B'' = α b'' (linear in α: what the gait optimization needs)."""
+    b1 = np.zeros(degree + 1)
+    b2 = np.zeros(degree + 1)
+    low = degree * bernstein(degree - 1, s)
+    b1[:-1] -= low
+    b1[1:] += low
+    low2 = degree * (degree - 1) * bernstein(degree - 2, s)
+    b2[:-2] += low2
+    b2[1:-1] -= 2 * low2
+    b2[2:] += low2
+    return bernstein(degree, s), b1, b2
+
+
 def bezier(alpha: np.ndarray, s: float) -> np.ndarray:
     """B(s) = Σ_k α_k C(M, k) s^k (1 − s)^(M−k); ``alpha`` is (outputs, M + 1)."""
     alpha = np.atleast_2d(alpha)

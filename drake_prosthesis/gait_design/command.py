@@ -15,17 +15,20 @@ input is a one-line error, exit 2.
 from __future__ import annotations
 
 import argparse
-import io
 import math
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from drake_prosthesis.gait.gait_file import DEFAULT_GAIT_FILE
-
-#: A converged gait must meet these on every knot (defects, residuals).
-TOLERANCE = 1e-6
+from drake_prosthesis.common.files import atomic_write_bytes, write_json
+from drake_prosthesis.common.report import format_summary
+from drake_prosthesis.gait.gait_file import DEFAULT_GAIT_FILE, save_gait
+from drake_prosthesis.gait_design.fit_figure import fit_figure_png
+from drake_prosthesis.gait_design.mocap import load_human_gait, write_angle_csv
+from drake_prosthesis.gait_design.optimization import GaitProblem
+from drake_prosthesis.gait_design.options import load_options, within_tolerance
+from drake_prosthesis.gait_design.verification import check_gait
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -45,17 +48,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def plot_path(out: Path, plot: Path | None) -> Path:
     return plot if plot is not None else out.with_name(f"{out.stem}_fit.png")
-
-
-def load_options(path: Path | None, solver: str | None):
-    from drake_prosthesis.common.config_io import load_typed
-    from drake_prosthesis.gait_design.optimization import GaitOptions
-
-    options = load_typed(GaitOptions, filename=path) if path is not None else GaitOptions()
-    if solver is not None:
-        options.solver = solver
-    options.validate()
-    return options
 
 
 def summary_rows(report) -> dict:
@@ -94,78 +86,9 @@ def summary_rows(report) -> dict:
     return rows
 
 
-def within_tolerance(report) -> list[str]:
-    """What a solver-reported success still fails (empty when all is well)."""
-    checks = {
-        "collocation defects": report.defect_max,
-        "constraint violations": report.constraint_violation_max,
-        "outputs at knots": report.output_residual_knots_max,
-        "impact invariance (outputs)": report.impact_output_max,
-        "impact invariance (rates)": report.impact_rate_max,
-    }
-    failed = [f"{k} {v:.2e}" for k, v in checks.items() if not v <= TOLERANCE]
-    if not report.normal_force_min_N > 0:
-        failed.append(f"normal force {report.normal_force_min_N:.3g} N")
-    if not report.knee_torque_max_Nm <= report.knee_torque_limit_Nm + TOLERANCE:
-        failed.append(f"prosthesis knee torque {report.knee_torque_max_Nm:.4g} Nm")
-    return failed
-
-
-def fit_figure_png(sol) -> bytes:
-    """Paper Fig. 3: optimized outputs (blue) against the human data (black)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from drake_prosthesis.gait_design.optimization import OUTPUTS, human_targets
-    from drake_prosthesis.gait_design.verification import dense_outputs
-
-    titles = {"left_hip": "human left hip", "left_knee": "human left knee",
-              "right_hip": "human right hip (prosthesis side)",
-              "prosthesis_knee": "prosthesis knee"}
-    fig, axes = plt.subplots(2, 2, figsize=(9.0, 6.0), sharex=True)
-    for ds in sol.domains:
-        s, ya, yd = dense_outputs(sol, ds)
-        percent = ds.spec.start_percent + 50.0 * s
-        data = human_targets(sol.human, ds.spec, s)
-        knots = ds.spec.start_percent + 50.0 * ds.times / ds.duration
-        for i, name in enumerate(OUTPUTS):
-            ax = axes.flat[i]
-            ax.plot(percent, np.degrees(data[:, i]), color="black", lw=1.5,
-                    label="human data" if ds.name == "ps" else None)
-            ax.plot(percent, np.degrees(yd[:, i]), color="tab:blue", lw=1.5,
-                    label="optimized (Bezier)" if ds.name == "ps" else None)
-            ax.plot(knots, np.degrees(ds.q[:, ds.model.q_index(name)]), ".", color="tab:blue",
-                    ms=4)
-    for i, name in enumerate(OUTPUTS):
-        ax = axes.flat[i]
-        ax.axvspan(50.0, 100.0, color="0.92", zorder=0)
-        ax.set_title(titles[name], fontsize=10)
-        ax.set_xlim(0.0, 100.0)
-        ax.grid(alpha=0.3)
-        if i % 2 == 0:
-            ax.set_ylabel("angle (deg)")
-        if i >= 2:
-            ax.set_xlabel("gait cycle (%)   ps | pns (shaded)")
-    axes.flat[0].legend(fontsize=8, loc="best")
-    fig.suptitle(f"Optimized outputs vs human data ({sol.human.source})", fontsize=11)
-    fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=110, metadata={"Software": None})
-    plt.close(fig)
-    return buffer.getvalue()
-
-
 def run(args) -> int:
     from tqdm import tqdm
 
-    from drake_prosthesis.common.files import atomic_write_bytes, write_json
-    from drake_prosthesis.common.report import format_summary
-    from drake_prosthesis.gait.gait_file import save_gait
-    from drake_prosthesis.gait_design.mocap import load_human_gait, write_angle_csv
-    from drake_prosthesis.gait_design.optimization import GaitProblem
-    from drake_prosthesis.gait_design.verification import check_gait
 
     options = load_options(args.config, args.solver)
     human = load_human_gait(args.data)

@@ -44,6 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from drake_prosthesis.common.errors import UserError
+from drake_prosthesis.common.files import write_text
 
 MARKERS = ("RIB CAGE", "RIGHT HIP", "RIGHT KNEE", "RIGHT FIBULA", "RIGHT ANKLE", "RIGHT HEEL",
            "RIGHT MT5", "RIGHT TOE")
@@ -418,5 +419,4 @@ def angle_csv_text(gait: HumanGait) -> str:
 
 
 def write_angle_csv(gait: HumanGait, path: Path | str) -> Path:
-    from drake_prosthesis.common.files import write_text
     return write_text(path, angle_csv_text(gait))

@@ -44,7 +44,6 @@ import dataclasses as dc
 import math
 import time
 from collections.abc import Callable
-from math import comb
 
 import numpy as np
 from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
@@ -53,7 +52,7 @@ from pydrake.planning import DirectCollocation
 from pydrake.solvers import IpoptSolver, MathematicalProgram, SnoptSolver
 
 from drake_prosthesis.common.errors import UserError
-from drake_prosthesis.gait.bezier import fit_bezier
+from drake_prosthesis.gait.bezier import bernstein_derivatives, fit_bezier
 from drake_prosthesis.gait.gait_file import PHASE_DEFINITION, DomainGait, Gait
 from drake_prosthesis.gait_design.mocap import HumanGait
 from drake_prosthesis.gait_design.pinned_model import PIN, PinnedModel
@@ -193,14 +192,6 @@ class GaitSolution:
 
 
 # --- helpers --------------------------------------------------------------------
-def _bernstein(degree: int, s) -> np.ndarray:
-    ps, pt = [1.0], [1.0]
-    for _ in range(degree):
-        ps.append(ps[-1] * s)
-        pt.append(pt[-1] * (1.0 - s))
-    return np.array([comb(degree, k) * ps[k] * pt[degree - k] for k in range(degree + 1)])
-
-
 def stance_angle(model: PinnedModel, q, v):
     """θ and θ̇ of the phase variable on a pinned model (the sole is at the origin)."""
     (x, z), (xd, zd) = model.point_state(q, v, SOCKET_FRAME)
@@ -294,21 +285,6 @@ class _Domain:
         return np.array([self.dircol.time_step(k)[0] for k in range(self.n - 1)])
 
 
-def _bernstein_derivatives(degree: int, s: float):
-    """Bernstein basis values and their first and second derivatives at s."""
-    b = _bernstein(degree, s)
-    b1 = np.zeros(degree + 1)
-    b2 = np.zeros(degree + 1)
-    low = _bernstein(degree - 1, s)
-    b1[:-1] -= degree * low
-    b1[1:] += degree * low
-    low2 = _bernstein(degree - 2, s) * degree * (degree - 1)
-    b2[:-2] += low2
-    b2[1:-1] -= 2 * low2
-    b2[2:] += low2
-    return b, b1, b2
-
-
 class KnotConstraint:
     """Everything asked of one knot, as one function of (x, u, α, θ⁺, θ⁻).
 
@@ -380,7 +356,7 @@ class KnotConstraint:
         dtaud = dthd / span
         dtaud[-2] = theta_dot / span**2
         dtaud[-1] = -theta_dot / span**2
-        b, b1, b2 = _bernstein_derivatives(alpha.shape[1] - 1, tau)
+        b, b1, b2 = bernstein_derivatives(alpha.shape[1] - 1, tau)
         B, B1, B2 = alpha @ b, alpha @ b1, alpha @ b2
         for i, qi in enumerate(d.out_q):
             row = -B1[i] * dtau
@@ -515,7 +491,7 @@ class GaitProblem:
                                             np.zeros(len(OUTPUTS)), d.u(k))
         if o.bezier_smoothness_weight > 0.0:
             grid = np.linspace(0.0, 1.0, 101)
-            A2 = np.array([_bernstein_derivatives(o.bezier_degree, g)[2] for g in grid])
+            A2 = np.array([bernstein_derivatives(o.bezier_degree, g)[2] for g in grid])
             H = 2 * o.bezier_smoothness_weight * A2.T @ A2 / len(grid)
             for j in range(len(OUTPUTS)):
                 self.prog.AddQuadraticCost(H, np.zeros(o.bezier_degree + 1), d.alpha[j],
@@ -714,11 +690,4 @@ class GaitProblem:
 def _r(x: float) -> float:
     """Rounded for a stable, readable gait file (12 significant digits)."""
     return float(f"{float(x):.12g}")
-
-
-def solve_gait(human: HumanGait, options: GaitOptions | None = None,
-               params: ModelParams | None = None,
-               progress: Callable[[int, float], None] | None = None) -> GaitSolution:
-    """Builds and solves the gait optimization for ``human``."""
-    return GaitProblem(human, options, params).solve(progress)
 

@@ -16,7 +16,12 @@ import numpy as np
 
 from drake_prosthesis.gait.bezier import bezier
 from drake_prosthesis.gait.outputs import output_terms
-from drake_prosthesis.gait_design.optimization import OUTPUTS, GaitSolution, human_targets
+from drake_prosthesis.gait_design.optimization import (
+    OUTPUTS,
+    GaitSolution,
+    human_targets,
+    stance_angle,
+)
 from drake_prosthesis.plant.constraints import InterfaceConstraint, PointContact
 from drake_prosthesis.plant.dynamics import solve_constrained
 from drake_prosthesis.plant.impact_map import impact_map
@@ -103,7 +108,6 @@ def full_states(sol: GaitSolution, ds, anchor) -> tuple[np.ndarray, np.ndarray]:
 def dense_outputs(sol: GaitSolution, ds) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Normalized time s, the collocation trajectory's outputs q_a(s) and the
     Bézier outputs y_d(τ(q(s))), each (DENSE, 4), on the pinned model."""
-    from drake_prosthesis.gait_design.optimization import stance_angle
 
     s = np.linspace(0.0, 1.0, DENSE)
     idx = [ds.model.q_index(j) for j in OUTPUTS]

@@ -18,7 +18,13 @@ import argparse
 import sys
 from pathlib import Path
 
+from drake_prosthesis.common.config_io import dump_typed
 from drake_prosthesis.common.errors import UserError
+from drake_prosthesis.common.files import write_text
+from drake_prosthesis.study.report import write_report
+from drake_prosthesis.study.runner import columns, run_study
+from drake_prosthesis.study.spec import load_spec
+from drake_prosthesis.study.table import ResultsTable
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -48,14 +54,12 @@ def _spec_text(spec) -> str:
     """The spec as YAML, without the fault-injection knob (a resume may drop it)."""
     import dataclasses as dc
 
-    from drake_prosthesis.common.config_io import dump_typed
 
     return dump_typed(dc.replace(spec, faults=[]))
 
 
 def prepare_out(spec, out: Path, resume: bool) -> Path:
     """Creates ``out`` with the spec's copy; a resume must be of the same spec."""
-    from drake_prosthesis.common.files import write_text
 
     saved, results = out / "spec.yaml", out / "results.csv"
     text = _spec_text(spec)
@@ -85,9 +89,6 @@ def _client(args):
 
 
 def run(args) -> int:
-    from drake_prosthesis.study.runner import columns, run_study
-    from drake_prosthesis.study.spec import load_spec
-    from drake_prosthesis.study.table import ResultsTable
 
     if args.retry_failed and not args.resume:
         raise UserError("--retry-failed needs --resume")
@@ -114,7 +115,6 @@ def run(args) -> int:
 
 
 def run_report(args) -> int:
-    from drake_prosthesis.study.report import write_report
 
     results = args.results / "results.csv" if args.results.is_dir() else args.results
     text, paths = write_report(results, args.out or results.parent)

@@ -13,7 +13,7 @@ subject's own model.
 A gait is cached under ``~/.cache/drake_prosthesis/gaits/<key>.yaml``, the key
 a hash of the subject's parameters, the gait options, the data file and
 ``SCALING_VERSION``. A solve that does not converge, or whose gait fails the
-checks of ``gait.command.within_tolerance``, raises ``GaitFailed``: every run
+checks of ``gait_design.options.within_tolerance``, raises ``GaitFailed``: every run
 of that subject records it. The failure is cached too (``<key>.failed``, the
 solve is deterministic), so a later study does not solve it again.
 """
@@ -26,7 +26,11 @@ from pathlib import Path
 
 from drake_prosthesis.common.config_io import dump_typed
 from drake_prosthesis.common.files import write_text
-from drake_prosthesis.gait.gait_file import DEFAULT_GAIT_FILE
+from drake_prosthesis.gait.gait_file import DEFAULT_GAIT_FILE, save_gait
+from drake_prosthesis.gait_design.mocap import default_marker_file, load_human_gait
+from drake_prosthesis.gait_design.optimization import GaitOptions, GaitProblem
+from drake_prosthesis.gait_design.options import load_options, within_tolerance
+from drake_prosthesis.gait_design.verification import check_gait
 from drake_prosthesis.models.params import ModelParams, SubjectParams
 
 #: Bump when the scaling of the data changes: it invalidates cached gaits.
@@ -68,7 +72,6 @@ def scaled_human_gait(human, height_m: float):
 
 def gait_key(params: ModelParams, options) -> str:
     """Hash of everything the gait is made from."""
-    from drake_prosthesis.gait_design.mocap import default_marker_file
 
     h = hashlib.sha1()
     for part in (dump_typed(params), dump_typed(options), str(SCALING_VERSION)):
@@ -78,7 +81,6 @@ def gait_key(params: ModelParams, options) -> str:
 
 
 def is_default(params: ModelParams, options) -> bool:
-    from drake_prosthesis.gait_design.optimization import GaitOptions
 
     return params == ModelParams() and options == GaitOptions()
 
@@ -88,7 +90,6 @@ def subject_gait(height_m: float, mass_kg: float, gait_config: str | None = None
 
     ``gait_config``: a YAML file of ``GaitOptions`` fields (None: the defaults).
     """
-    from drake_prosthesis.gait_design.command import load_options
 
     options = load_options(Path(gait_config) if gait_config else None, None)
     params = subject_params(height_m, mass_kg)
@@ -130,11 +131,6 @@ def local_gait_file(path: str, text: str) -> str:
 
 
 def _solve_into(path: Path, params: ModelParams, options) -> None:
-    from drake_prosthesis.gait.gait_file import save_gait
-    from drake_prosthesis.gait_design.command import within_tolerance
-    from drake_prosthesis.gait_design.mocap import load_human_gait
-    from drake_prosthesis.gait_design.optimization import GaitProblem
-    from drake_prosthesis.gait_design.verification import check_gait
 
     s = params.subject
     human = scaled_human_gait(load_human_gait(), s.height_m)

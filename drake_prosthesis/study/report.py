@@ -16,7 +16,6 @@ A subject "walks" for a controller when every run of it with that controller
 
 import dataclasses as dc
 import io
-import json
 import math
 from pathlib import Path
 
@@ -158,7 +157,3 @@ def write_report(results: Path, out: Path) -> tuple[str, list[Path]]:
             {**dc.asdict(h), "walking_fraction": h.walking_fraction} for h in items]}),
     ]
     return text, paths
-
-
-def headline_json(path: Path) -> dict:
-    return json.loads(Path(path).read_text())

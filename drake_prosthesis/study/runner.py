@@ -21,7 +21,16 @@ import uuid
 from datetime import datetime, timezone
 from pathlib import Path
 
-from drake_prosthesis.study.gaits import local_gait_file, subject_gait_file
+from drake_prosthesis.common.config_io import dump_typed
+from drake_prosthesis.common.files import write_text
+from drake_prosthesis.sim.scenarios import load_scenario
+from drake_prosthesis.sim.simulation import simulate
+from drake_prosthesis.study.gaits import (
+    gait_cache_dir,
+    local_gait_file,
+    subject_gait_file,
+    subject_params,
+)
 from drake_prosthesis.study.spec import MODEL_ERROR_FIELDS, RunConfig, StudySpec, expand
 from drake_prosthesis.study.table import ResultsTable
 
@@ -37,9 +46,6 @@ def params_file(height_m: float, mass_kg: float) -> str:
     """A parameter file for the subject (cached by its contents, written atomically)."""
     import hashlib
 
-    from drake_prosthesis.common.config_io import dump_typed
-    from drake_prosthesis.common.files import write_text
-    from drake_prosthesis.study.gaits import gait_cache_dir, subject_params
 
     text = dump_typed(subject_params(height_m, mass_kg))
     key = hashlib.sha1(text.encode()).hexdigest()[:12]
@@ -51,7 +57,6 @@ def params_file(height_m: float, mass_kg: float) -> str:
 
 def scenario_for(run: RunConfig, gait_file: str):
     """The run's ScenarioConfig: the named scenario with the run's subject, seed and errors."""
-    from drake_prosthesis.sim.scenarios import load_scenario
 
     config = load_scenario(run.scenario, run.scenario_config or None, run.controller, run.steps)
     config.params_file = params_file(run.height_m, run.mass_kg)
@@ -77,7 +82,6 @@ def inject_fault(run: RunConfig) -> None:
 def execute_run(run: RunConfig, gait: tuple[str, str]) -> dict:
     """Simulates one run with its subject's gait (path, YAML text: the gait task's
     result); returns its row (the kept metrics and where and when it ran)."""
-    from drake_prosthesis.sim.simulation import simulate
 
     started, t0 = _now(), time.perf_counter()
     inject_fault(run)

@@ -23,6 +23,8 @@ import numpy as np
 
 from drake_prosthesis.common.config_io import load_typed, require_positive, validate_tree
 from drake_prosthesis.common.errors import UserError
+from drake_prosthesis.gait_design.options import load_options
+from drake_prosthesis.sim.scenarios import CONTROLLERS, load_scenario, scenario_names
 
 #: Summary values a study can keep (``simulation.simulate``'s scalar summary keys).
 METRICS = ("steps_completed", "fell", "fall_time_s", "fall_message", "stop_reason",
@@ -179,7 +181,6 @@ def run_id(controller: str, height_m: float, mass_kg: float, seed: int,
 
 def load_spec(path) -> StudySpec:
     """Loads and checks a study spec (scenario and controllers too)."""
-    from drake_prosthesis.sim.scenarios import CONTROLLERS, scenario_names
 
     spec = load_typed(StudySpec, filename=path)
     if spec.scenario not in scenario_names():
@@ -214,8 +215,6 @@ def _resolve(spec_path, name: str, value: str) -> str:
 
 def _check_configs(spec: StudySpec) -> None:
     """Loads the scenario (per controller) and gait options once, for their errors."""
-    from drake_prosthesis.gait_design.command import load_options
-    from drake_prosthesis.sim.scenarios import load_scenario
 
     for c in spec.controllers:
         config = load_scenario(spec.scenario, spec.scenario_config or None, c, spec.steps)
