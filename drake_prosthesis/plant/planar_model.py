@@ -33,11 +33,18 @@ _ORIGIN = np.zeros(3)
 _ORIGIN.flags.writeable = False
 
 
+#: A memo miss (``None`` may be a memoized value).
+_MISSING = object()
+
+
 def _read_only(value):
     """``value`` (an array, or a tuple of them) with its arrays made read-only."""
-    for item in value if isinstance(value, tuple) else (value,):
-        if isinstance(item, np.ndarray):
-            item.flags.writeable = False
+    if isinstance(value, np.ndarray):
+        value.flags.writeable = False
+    elif isinstance(value, tuple):
+        for item in value:
+            if isinstance(item, np.ndarray):
+                item.flags.writeable = False
     return value
 
 
@@ -150,11 +157,10 @@ class PlanarModel:
         alter what the next caller at the same state receives.
         """
         memo = self._at(q, v)
-        try:
-            return memo[key]
-        except KeyError:
+        value = memo.get(key, _MISSING)
+        if value is _MISSING:   # a miss is common (a new state each integrator stage)
             value = memo[key] = _read_only(compute())
-            return value
+        return value
 
     # --- dynamics terms (paper eq. 1) ----------------------------------------
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
@@ -208,8 +214,12 @@ class PlanarModel:
         Read-only, each computed once per state: the phase variable, the
         stance-foot constraint and J̄_h all need them.
         """
-        return (self._origin(q, frame), self._origin_jacobian(q, frame),
-                self._origin_bias(q, v, frame))
+        memo, key = self._at(q, v), ("kinematics", frame)
+        value = memo.get(key, _MISSING)
+        if value is _MISSING:
+            value = memo[key] = (self._origin(q, frame), self._origin_jacobian(q, frame),
+                                 self._origin_bias(q, v, frame))
+        return value
 
     def point_jacobian(self, q: np.ndarray, frame: str, axes: str = "xz") -> np.ndarray:
         """Rows of ∂p/∂q̇ for the frame origin along world ``axes``."""
