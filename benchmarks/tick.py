@@ -24,8 +24,8 @@ from drake_prosthesis.control.prosthesis_controller import Diagnostics, Prosthes
 from drake_prosthesis.estimation.force_estimator import residual_dynamics
 from drake_prosthesis.gait.gait_file import DEFAULT_GAIT_FILE, DomainGait, load_gait
 from drake_prosthesis.models.generation import model_path
+from drake_prosthesis.models.names import PS
 from drake_prosthesis.models.params import load_model_params
-from drake_prosthesis.plant.hybrid_plant import PS
 from drake_prosthesis.plant.planar_model import PlanarModel
 from drake_prosthesis.plant.subsystem import ProsthesisSubsystem, subsystem_state_from_full
 from drake_prosthesis.sim.diagram import prosthesis_torque_limits

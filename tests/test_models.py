@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from drake_prosthesis.cli import main
+from drake_prosthesis.models import names
 from drake_prosthesis.models.anthropometrics import (
     HAT_LENGTH_FRACTION,
     SHANK_LENGTH_FRACTION,
@@ -123,3 +124,23 @@ def test_bad_parameter_file_is_one_line_exit_2(tmp_path, capsys, content, messag
 def test_default_parameter_file_holds_the_code_defaults():
     from drake_prosthesis.models.params import DEFAULT_PARAMS_FILE, load_model_params
     assert load_model_params(DEFAULT_PARAMS_FILE) == ModelParams()
+
+
+def test_the_shared_names_are_the_generated_models_names(full, sub_full):
+    """models.names is what generation writes: the interface, base, socket and foot names,
+    and the prosthesis prefix splits the actuators into u_r and u_s."""
+    for joint in names.INTERFACE_JOINTS + names.PROSTHESIS_JOINTS:
+        assert full.has_joint(joint), joint
+    for joint in names.BASE_JOINTS + names.PROSTHESIS_JOINTS:
+        assert sub_full.has_joint(joint), joint
+    for model in (full, sub_full):
+        for frame in (names.SOCKET_FRAME, names.PROSTHESIS_FOOT, names.PROSTHESIS_SOLE):
+            assert model.plant.HasFrameNamed(frame), frame
+    # The interface joints move the socket frame relative to the human's thigh.
+    socket_pitch = full.plant.GetJointByName(names.INTERFACE_JOINTS[2])
+    assert socket_pitch.child_body().name() == names.SOCKET_FRAME
+    u_r, u_s = full.actuator_split()
+    actuators = full.actuator_names()
+    assert [actuators[i] for i in u_s] == ["prosthesis_knee", "prosthesis_ankle"]
+    assert sorted(u_r + u_s) == list(range(len(actuators)))
+    assert not any(names.is_prosthesis(actuators[i]) for i in u_r)

@@ -26,7 +26,6 @@ from drake_prosthesis.gait.outputs import OutputTerms, output_terms
 from drake_prosthesis.models.names import DOMAINS
 from drake_prosthesis.plant.constraints import HolonomicConstraint
 from drake_prosthesis.plant.dynamics import affine_in_torque
-from drake_prosthesis.plant.hybrid_plant import actuator_split
 from drake_prosthesis.plant.planar_model import PlanarModel
 
 
@@ -63,7 +62,7 @@ class HumanController(LeafSystem):
         super().__init__()
         self.model, self.constraints, self.config = model, dict(constraints), config
         self.gaits = {i: gait.domain(name).human_part() for i, name in enumerate(DOMAINS)}
-        self._r, self._s = actuator_split(model)
+        self._r, self._s = model.actuator_split()
         self.x_port = self.DeclareVectorInputPort("x", self.model.nq + self.model.nv)
         self.u_s_port = self.DeclareVectorInputPort("u_s", len(self._s))
         self.domain_port = self.DeclareVectorInputPort("domain", 1)

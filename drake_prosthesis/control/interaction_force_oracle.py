@@ -24,7 +24,7 @@ from drake_prosthesis.control.human_controller import HumanController
 from drake_prosthesis.control.res_clf import RESCLF
 from drake_prosthesis.gait.gait_file import Gait
 from drake_prosthesis.gait.outputs import output_terms
-from drake_prosthesis.models.names import DOMAINS
+from drake_prosthesis.models.names import DOMAINS, is_prosthesis
 from drake_prosthesis.plant.constraints import HolonomicConstraint
 from drake_prosthesis.plant.dynamics import affine_in_torque
 from drake_prosthesis.plant.planar_model import PlanarModel
@@ -56,8 +56,8 @@ class InteractionForceOracle(LeafSystem):
         g = self.gaits[domain]
         out = output_terms(self.model, q, v, g)
         r = affine_in_torque(self.model, self.constraints[domain], q, v)
-        human = [i for i, j in enumerate(g.outputs) if not j.startswith("prosthesis_")]
-        prosthesis = [i for i, j in enumerate(g.outputs) if j.startswith("prosthesis_")]
+        human = [i for i, j in enumerate(g.outputs) if not is_prosthesis(j)]
+        prosthesis = [i for i, j in enumerate(g.outputs) if is_prosthesis(j)]
         nu = np.empty(len(g.outputs))
         nu[prosthesis] = self.clf.nu_pd(out.y[prosthesis], out.y_dot[prosthesis])
         human_out = dc.replace(out, y=out.y[human], y_dot=out.y_dot[human])

@@ -18,9 +18,9 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 
 from drake_prosthesis.gait.outputs import output_terms
+from drake_prosthesis.models.names import PS
 from drake_prosthesis.plant.constraints import stack
 from drake_prosthesis.plant.dynamics import solve_constrained, solve_kkt
-from drake_prosthesis.plant.hybrid_plant import PS
 from drake_prosthesis.plant.subsystem import ProsthesisSubsystem, subsystem_state_from_full
 from drake_prosthesis.sim.diagram import build_diagram
 from drake_prosthesis.sim.scenarios import ScenarioConfig

@@ -15,6 +15,7 @@ from drake_prosthesis.common.config_io import dump_typed, load_typed
 from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.common.files import write_text
 from drake_prosthesis.gait.bezier import BezierCurves
+from drake_prosthesis.models.names import is_prosthesis
 
 PHASE_DEFINITION = (
     "theta = atan2(x_socket - x_sole, z_socket - z_sole) for the stance foot's sole and the "
@@ -59,10 +60,10 @@ class DomainGait:
 
     def prosthesis_part(self) -> "DomainGait":
         """The prosthesis's own outputs (what the prosthesis controller tracks)."""
-        return self.subset([j for j in self.outputs if j.startswith("prosthesis_")])
+        return self.subset([j for j in self.outputs if is_prosthesis(j)])
 
     def human_part(self) -> "DomainGait":
-        return self.subset([j for j in self.outputs if not j.startswith("prosthesis_")])
+        return self.subset([j for j in self.outputs if not is_prosthesis(j)])
 
     def validate(self, path: str) -> None:
         if self.name not in ("ps", "pns"):

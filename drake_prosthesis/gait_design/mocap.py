@@ -131,6 +131,14 @@ def _first_line(path: Path) -> str:
         raise UserError(f"cannot read gait data {path}: {e.strerror}") from None
 
 
+def _lines(path: Path, what: str) -> list[str]:
+    """The lines of a text file; a UserError naming ``what`` when it cannot be read."""
+    try:
+        return path.read_text(encoding="utf-8", errors="replace").splitlines()
+    except OSError as e:
+        raise UserError(f"cannot read {what} {path}: {e.strerror}") from None
+
+
 def load_human_gait(path: Path | str | None = None) -> HumanGait:
     """Reads a marker table or a joint-angle CSV (told apart by the first line)."""
     path = Path(path) if path is not None else default_marker_file()
@@ -146,10 +154,7 @@ def load_human_gait(path: Path | str | None = None) -> HumanGait:
 def read_marker_table(path: Path | str) -> MarkerTable:
     """Winter's Table A.1 format: two header lines, then FRAME TIME X Y per marker (cm)."""
     path = Path(path)
-    try:
-        lines = path.read_text(encoding="utf-8", errors="replace").splitlines()
-    except OSError as e:
-        raise UserError(f"cannot read marker table {path}: {e.strerror}") from None
+    lines = _lines(path, "marker table")
     names = _quoted(lines[0] if lines else "")
     missing = [m for m in ("FRAME", "TIME", *MARKERS) if m not in names]
     if missing:
@@ -334,16 +339,11 @@ def leg_length(table: MarkerTable, filtered: dict[str, np.ndarray] | None = None
 
 
 # --- joint-angle CSV ----------------------------------------------------------------
-def read_angle_csv(path: Path | str) -> HumanGait:
-    """A stride of joint angles in degrees (see module doc); UserError on bad input."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8", errors="replace").splitlines()
-    except OSError as e:
-        raise UserError(f"cannot read joint-angle CSV {path}: {e.strerror}") from None
+def _csv_metadata(path: Path, lines: list[str]) -> tuple[dict[str, float], list[str]]:
+    """The ``# key: value`` metadata of a joint-angle CSV, and its other non-empty lines."""
     meta: dict[str, float] = {}
     body = []
-    for line in text:
+    for line in lines:
         if line.lstrip().startswith("#"):
             key, sep, value = line.lstrip()[1:].partition(":")
             if sep and key.strip() in CSV_METADATA:
@@ -353,6 +353,13 @@ def read_angle_csv(path: Path | str) -> HumanGait:
                     raise UserError(f"{path}: metadata '{key.strip()}' is not a number") from None
         elif line.strip():
             body.append(line)
+    return meta, body
+
+
+def read_angle_csv(path: Path | str) -> HumanGait:
+    """A stride of joint angles in degrees (see module doc); UserError on bad input."""
+    path = Path(path)
+    meta, body = _csv_metadata(path, _lines(path, "joint-angle CSV"))
     rows = list(csv.reader(body))
     if not rows:
         raise UserError(f"{path}: empty joint-angle CSV")

@@ -58,19 +58,14 @@ def _welded_source(params: ModelParams) -> MultibodyPlant:
     return plant
 
 
-def _reroot(src: MultibodyPlant, root_body: str, sliders: bool = False) -> MultibodyPlant:
-    """The tree of ``src`` without its floating base, hung from the world at ``root_body``.
-
-    With ``sliders`` the pin sits on two prismatic joints (world x, z): held
-    at rest, their generalized forces are the ground's force on the foot.
-    """
+def _joints_from(src: MultibodyPlant, root_body: str) -> list[tuple]:
+    """The joints of ``src`` but its floating base, breadth first from ``root_body``:
+    (joint, True when it is traversed parent → child)."""
     edges = collections.defaultdict(list)
     joints = [src.get_joint(i) for i in src.GetJointIndices()]
-    joints = [j for j in joints if j.name() not in BASE_JOINTS]
-    for j in joints:
+    for j in (j for j in joints if j.name() not in BASE_JOINTS):
         edges[j.parent_body().name()].append(j)
         edges[j.child_body().name()].append(j)
-    dst = MultibodyPlant(0.0)
     order, seen, queue = [], {root_body}, collections.deque([root_body])
     while queue:
         name = queue.popleft()
@@ -81,6 +76,17 @@ def _reroot(src: MultibodyPlant, root_body: str, sliders: bool = False) -> Multi
                 seen.add(other)
                 order.append((j, name == j.parent_body().name()))
                 queue.append(other)
+    return order
+
+
+def _reroot(src: MultibodyPlant, root_body: str, sliders: bool = False) -> MultibodyPlant:
+    """The tree of ``src`` without its floating base, hung from the world at ``root_body``.
+
+    With ``sliders`` the pin sits on two prismatic joints (world x, z): held
+    at rest, their generalized forces are the ground's force on the foot.
+    """
+    order = _joints_from(src, root_body)
+    dst = MultibodyPlant(0.0)
     bodies = {}
     for name in [root_body] + [
             (j.child_body() if fwd else j.parent_body()).name() for j, fwd in order]:

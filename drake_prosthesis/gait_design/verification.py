@@ -129,44 +129,53 @@ def outputs_on_curve(full, q: np.ndarray, v: np.ndarray, domain) -> tuple[np.nda
     return ot.y, ot.y_dot
 
 
-def check_gait(sol: GaitSolution) -> GaitReport:
-    full, gait = sol.full, sol.gait
-    defect, worst = program_violations(sol)
+def _tracking(sol: GaitSolution) -> dict:
+    """RMS of the outputs against the data (deg), overall and per domain, and the
+    largest gap between the collocation trajectory and its Bézier outputs."""
     rms_by, sq = {}, {j: [] for j in OUTPUTS}
     between = 0.0
     for ds in sol.domains:
         s, ya, yd = dense_outputs(sol, ds)
-        data = human_targets(sol.human, ds.spec, s)
-        err = np.degrees(ya - data)
+        err = np.degrees(ya - human_targets(sol.human, ds.spec, s))
         rms_by[ds.name] = {j: float(np.sqrt(np.mean(err[:, i] ** 2)))
                            for i, j in enumerate(OUTPUTS)}
         for i, j in enumerate(OUTPUTS):
             sq[j].extend(err[:, i] ** 2)
         between = max(between, float(np.degrees(np.abs(ya - yd)).max()))
-    rms = {j: float(np.sqrt(np.mean(sq[j]))) for j in OUTPUTS}
+    return {"rms_deg": {j: float(np.sqrt(np.mean(sq[j]))) for j in OUTPUTS},
+            "rms_deg_by_domain": rms_by, "output_residual_between_knots_max_deg": between}
 
+
+def _knot_checks(sol: GaitSolution, k_knee: int) -> dict:
+    """Outputs, contact force (eq. 3), swing clearance and torques at every knot."""
+    full = sol.full
     y_knots, ydot_ends, fz_min, ratio, clearance = 0.0, 0.0, np.inf, 0.0, np.inf
     knee_max, human_max = 0.0, 0.0
-    act = full.actuator_names()
-    k_knee = act.index("prosthesis_knee")
-    for ds, dg, anchor in zip(sol.domains, gait.domains, anchors(sol), strict=True):
+    for ds, dg, anchor in zip(sol.domains, sol.gait.domains, anchors(sol), strict=True):
         qs, vs = full_states(sol, ds, anchor)
-        swing = ds.spec.swing_sole
+        c = [InterfaceConstraint(), PointContact(ds.spec.stance_sole, tuple(anchor))]
         for k, (q, v, u) in enumerate(zip(qs, vs, ds.u, strict=True)):
             y, y_dot = outputs_on_curve(full, q, v, dg)
             y_knots = max(y_knots, float(np.abs(y).max()))
             if k in (0, len(qs) - 1):
                 ydot_ends = max(ydot_ends, float(np.abs(y_dot).max()))
-            c = [InterfaceConstraint(), PointContact(ds.spec.stance_sole, tuple(anchor))]
             lam = solve_constrained(full, c, q, v, u).multiplier("lambda_g")
             fz_min = min(fz_min, float(lam[1]))
             ratio = max(ratio, abs(float(lam[0])) / max(float(lam[1]), 1e-12))
             if 0 < k < len(qs) - 1:
-                clearance = min(clearance, float(full.point_position(q, swing)[1]))
+                clearance = min(clearance, float(full.point_position(q, ds.spec.swing_sole)[1]))
             knee_max = max(knee_max, abs(float(u[k_knee])))
             human_max = max(human_max, float(np.abs(np.delete(u, k_knee)).max()))
+    return {"output_residual_knots_max": y_knots, "output_rate_residual_ends_max": ydot_ends,
+            "normal_force_min_N": fz_min, "friction_ratio_max": ratio,
+            "swing_clearance_min_m": clearance, "knee_torque_max_Nm": knee_max,
+            "human_torque_max_Nm": human_max}
 
-    # impacts: guard state of each domain → impact map → next domain's outputs
+
+def _impact_checks(sol: GaitSolution) -> dict:
+    """Guard state of each domain → impact map → the next domain's outputs, its first
+    knot, the impulse's friction ratio and the jump of the desired outputs."""
+    full, gait = sol.full, sol.gait
     imp_y, imp_yd, mismatch, jump, imp_ratio = 0.0, 0.0, 0.0, 0.0, 0.0
     for a in range(2):
         b = 1 - a
@@ -188,22 +197,25 @@ def check_gait(sol: GaitSolution) -> GaitReport:
         end = bezier(da.alpha, 1.0).ravel()
         start = bezier(db.alpha, 0.0).ravel()
         jump = max(jump, float(np.abs(end - start).max()))
+    return {"impact_output_max": imp_y, "impact_rate_max": imp_yd,
+            "impact_state_mismatch_max": mismatch, "desired_output_jump_max": jump,
+            "impulse_friction_ratio_max": imp_ratio}
+
+
+def check_gait(sol: GaitSolution) -> GaitReport:
+    defect, worst = program_violations(sol)
+    k_knee = sol.full.actuator_names().index("prosthesis_knee")
     steps = {ds.name: ds.step_length for ds in sol.domains}
     durations = {ds.name: ds.duration for ds in sol.domains}
     t = sol.targets
     return GaitReport(
         status=sol.status, solver=sol.solver, solve_time_s=sol.solve_time_s,
-        evaluations=sol.evaluations, rms_deg=rms, rms_deg_by_domain=rms_by,
+        evaluations=sol.evaluations,
         ankle_rms_note="ankles locked in the simulation model: ankle data for reference only",
-        defect_max=defect, constraint_violation_max=worst, output_residual_knots_max=y_knots,
-        output_rate_residual_ends_max=ydot_ends,
-        output_residual_between_knots_max_deg=between, impact_output_max=imp_y,
-        impact_rate_max=imp_yd, impact_state_mismatch_max=mismatch,
-        desired_output_jump_max=jump, normal_force_min_N=fz_min, friction_ratio_max=ratio,
-        impulse_friction_ratio_max=imp_ratio, knee_torque_max_Nm=knee_max,
+        defect_max=defect, constraint_violation_max=worst,
         knee_torque_limit_Nm=float(sol.domains[0].model.effort_limits[k_knee]),
-        human_torque_max_Nm=human_max, swing_clearance_min_m=clearance,
         durations_s=durations, step_lengths_m=steps,
         speed_mps=sum(steps.values()) / sum(durations.values()),
         target_step_length_m=t.step_length_m, target_speed_mps=t.speed_mps,
-        target_step_time_s=t.step_time_s)
+        target_step_time_s=t.step_time_s,
+        **_tracking(sol), **_knot_checks(sol, k_knee), **_impact_checks(sol))

@@ -15,6 +15,8 @@ INTERFACE_JOINTS = ("socket_x", "socket_z", "socket_pitch")
 BASE_JOINTS = ("base_x", "base_z", "base_pitch")
 #: The prosthesis's own joints q_s (the ankle only where the model has one).
 PROSTHESIS_JOINTS = ("prosthesis_knee", "prosthesis_ankle")
+#: Every prosthesis joint, actuator, link and frame is named with this prefix.
+PROSTHESIS_PREFIX = "prosthesis_"
 #: The prosthesis foot and its contact point (the paper's point foot).
 PROSTHESIS_FOOT = "prosthesis_foot"
 PROSTHESIS_SOLE = "prosthesis_sole"
@@ -27,3 +29,9 @@ PITCH = 1
 #: The hybrid plant's domains: prosthesis stance, prosthesis non-stance.
 DOMAINS = ("ps", "pns")
 PS, PNS = 0, 1
+
+
+def is_prosthesis(name: str) -> bool:
+    """True for the prosthesis's joints, actuators and outputs (u_s, q_s), False for the
+    human's (u_r)."""
+    return name.startswith(PROSTHESIS_PREFIX)

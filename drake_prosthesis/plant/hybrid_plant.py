@@ -71,13 +71,6 @@ class PlantConfig:
             raise UserError(f"{path}fall_hip_height_fraction must lie in (0, 1)")
 
 
-def actuator_split(model: PlanarModel) -> tuple[list[int], list[int]]:
-    """The columns of B that are the human's (u_r) and the prosthesis's (u_s)."""
-    names = model.actuator_names()
-    prosthesis = [i for i, n in enumerate(names) if n.startswith("prosthesis_")]
-    return [i for i in range(len(names)) if i not in prosthesis], prosthesis
-
-
 def domain_constraints(feet: dict[int, str], domain: int, anchor) -> list:
     """The holonomic constraints of a domain: interface, then stance foot at ``anchor``."""
     return [InterfaceConstraint(), PointContact(feet[domain], tuple(anchor))]
@@ -100,7 +93,7 @@ class HumanProsthesisPlant(LeafSystem):
         self.model = model
         self.config = config or PlantConfig()
         names = model.actuator_names()
-        self._u_r_idx, self._u_s_idx = actuator_split(model)
+        self._u_r_idx, self._u_s_idx = model.actuator_split()
         self.human_actuators = [names[i] for i in self._u_r_idx]
         self.prosthesis_actuators = [names[i] for i in self._u_s_idx]
         self.feet = {PS: f"prosthesis_{self.config.contact_point}",

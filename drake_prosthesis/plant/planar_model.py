@@ -26,7 +26,7 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 
-from drake_prosthesis.models.names import PITCH, XZ
+from drake_prosthesis.models.names import PITCH, XZ, is_prosthesis
 
 #: A frame's origin (a constant offset for Drake's point queries).
 _ORIGIN = np.zeros(3)
@@ -109,6 +109,12 @@ class PlanarModel:
         """Actuator names in the order of the columns of B."""
         acts = [self.plant.get_joint_actuator(a) for a in self.plant.GetJointActuatorIndices()]
         return [a.name() for a in sorted(acts, key=lambda a: a.input_start())]
+
+    def actuator_split(self) -> tuple[list[int], list[int]]:
+        """The columns of B of the human's actuators (u_r) and of the prosthesis's (u_s)."""
+        names = self.actuator_names()
+        return ([i for i, n in enumerate(names) if not is_prosthesis(n)],
+                [i for i, n in enumerate(names) if is_prosthesis(n)])
 
     def frame(self, name: str):
         if name not in self._frames:
