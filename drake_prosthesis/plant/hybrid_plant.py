@@ -71,11 +71,6 @@ class PlantConfig:
             raise UserError(f"{path}fall_hip_height_fraction must lie in (0, 1)")
 
 
-def domain_constraints(feet: dict[int, str], domain: int, anchor) -> list:
-    """The holonomic constraints of a domain: interface, then stance foot at ``anchor``."""
-    return [InterfaceConstraint(), PointContact(feet[domain], tuple(anchor))]
-
-
 class HumanProsthesisPlant(LeafSystem):
     """The two-domain hybrid plant of the full-order model.
 
@@ -146,7 +141,7 @@ class HumanProsthesisPlant(LeafSystem):
 
     def constraints(self, domain: int, anchor) -> list:
         """The holonomic constraints of a domain: interface, then stance foot."""
-        return domain_constraints(self.feet, domain, anchor)
+        return [InterfaceConstraint(), PointContact(self.feet[domain], tuple(anchor))]
 
     def constraints_per_domain(self) -> dict[int, list]:
         """Each domain's constraints with the stance foot anchored at the origin: their
