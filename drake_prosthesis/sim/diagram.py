@@ -122,7 +122,7 @@ def add_human(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: Gait,
               config: ScenarioConfig) -> HumanController:
     """The human: u_r from the full state x and the prosthesis torque u_s (§IV)."""
     human = builder.AddNamedSystem("human_controller", HumanController(
-        plant, gait, config.human, PlanarModel(plant.model.urdf)))
+        PlanarModel(plant.model.urdf), plant.constraints_per_domain(), gait, config.human))
     for port in ("x", "domain"):
         builder.Connect(plant.GetOutputPort(port), human.GetInputPort(port))
     builder.Connect(human.GetOutputPort("u_r"), plant.GetInputPort("u_r"))
@@ -150,8 +150,8 @@ def add_oracle(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: Gait,
     """ID-CLF-QP+F_f: F_f of eq. 3 under the full-order feedback-linearizing torque."""
     n_outputs = len(gait.domain("ps").prosthesis_part().outputs)
     oracle = builder.AddNamedSystem("interaction_force_oracle", InteractionForceOracle(
-        plant, gait, human, stance_clf(prosthesis.config, n_outputs),
-        PlanarModel(plant.model.urdf)))
+        PlanarModel(plant.model.urdf), plant.constraints_per_domain(), gait, human,
+        stance_clf(prosthesis.config, n_outputs)))
     for port in ("x", "domain"):
         builder.Connect(plant.GetOutputPort(port), oracle.GetInputPort(port))
     builder.Connect(oracle.GetOutputPort("F_f"), prosthesis.GetInputPort("F_f"))
