@@ -50,20 +50,31 @@ BAD_SCENARIO_FILES = [
     ("unknown fault", "faults: {events: [{kind: gremlin}]}\n",
      "unknown faults.events[0].kind 'gremlin'"),
     ("fault on a joint without an encoder",
-     "sensors: hardware\nfaults: {events: [{kind: encoder-nan, joint: left_knee}]}\n",
+     "prosthesis: {sensors: hardware}\n"
+     "faults: {events: [{kind: encoder-nan, joint: left_knee}]}\n",
      "unknown faults.events[0].joint 'left_knee'"),
     ("negative fault time", "faults: {events: [{kind: missed-tick, start_s: -1}]}\n",
      "faults.events[0].start_s must be a finite number >= 0"),
     ("sensor fault without hardware sensors", "faults: {events: [{kind: imu-nan}]}\n",
-     "'imu-nan' is a hardware sensor fault; it needs sensors: hardware"),
+     "'imu-nan' is a hardware sensor fault; it needs prosthesis.sensors: hardware"),
     ("push phase out of range", "push: {force_n: 50, at_phase: 1.5}\n",
      "push.at_phase must lie in [0, 1)"),
-    ("zero hardware rate", "sensors: hardware\nhardware: {rate_hz: 0}\n",
-     "hardware.rate_hz must be positive"),
-    ("negative encoder counts", "hardware: {encoder_counts_per_rev: -8192}\n",
-     "hardware.encoder_counts_per_rev must be a positive integer"),
-    ("latency longer than a step", "hardware: {latency_ticks: 2}\n",
-     "hardware.latency_ticks must be 0 or 1"),
+    ("a second rate, the old key", "sensors: hardware\nhardware: {rate_hz: 200}\n",
+     "'hardware.rate_hz' has moved: the prosthesis has one rate"),
+    ("a second rate inside the prosthesis", "prosthesis: {hardware: {rate_hz: 200}}\n",
+     "'prosthesis.hardware.rate_hz' has moved: the prosthesis has one rate"),
+    ("sensors at the top, the old key", "sensors: hardware\n",
+     "'sensors' has moved: it is part of the prosthesis now: write it as "
+     "'prosthesis.sensors'"),
+    ("hardware at the top, the old key", "hardware: {seed: 3}\n",
+     "write it as 'prosthesis.hardware'"),
+    ("zero prosthesis rate", "prosthesis: {sensors: hardware, rate_hz: 0}\n",
+     "prosthesis.rate_hz must be positive"),
+    ("negative encoder counts",
+     "prosthesis: {hardware: {encoder_counts_per_rev: -8192}}\n",
+     "prosthesis.hardware.encoder_counts_per_rev must be a positive integer"),
+    ("latency longer than a step", "prosthesis: {hardware: {latency_ticks: 2}}\n",
+     "prosthesis.hardware.latency_ticks must be 0 or 1"),
     ("negative fault hold", "prosthesis: {fault_hold_s: -0.1}\n",
      "prosthesis.fault_hold_s must be a finite number >= 0"),
     ("missing gait file", "gait_file: /nonexistent/gait.yaml\n", "gait file /nonexistent"),
@@ -298,8 +309,7 @@ def test_push_is_the_shoulder_jacobian_transpose_times_the_force_in_its_window()
     for t, on in ((0.49, False), (0.5, True), (0.55, True), (0.6, False)):
         context.SetTime(t)
         out = push.GetOutputPort("external_force").Eval(context)
-        model.set_state(q, v)
-        J = model.point_jacobian(PUSH_FRAME, "xz")
+        J = model.point_jacobian(q, PUSH_FRAME, "xz")
         np.testing.assert_allclose(out, J.T @ [80.0, 0.0] if on else 0.0, atol=1e-12)
 
 

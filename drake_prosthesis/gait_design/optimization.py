@@ -44,21 +44,20 @@ import dataclasses as dc
 import math
 import time
 from collections.abc import Callable
-from math import comb
 
 import numpy as np
 from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
-from pydrake.multibody.tree import MultibodyForces
+from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
 from pydrake.planning import DirectCollocation
 from pydrake.solvers import IpoptSolver, MathematicalProgram, SnoptSolver
 
 from drake_prosthesis.common.errors import UserError
-from drake_prosthesis.gait.bezier import fit_bezier
+from drake_prosthesis.gait.bezier import bernstein_derivatives, fit_bezier
 from drake_prosthesis.gait.gait_file import PHASE_DEFINITION, DomainGait, Gait
-from drake_prosthesis.gait.phase_variable import SOCKET
 from drake_prosthesis.gait_design.mocap import HumanGait
 from drake_prosthesis.gait_design.pinned_model import PIN, PinnedModel
 from drake_prosthesis.models.generation import model_filename, model_path
+from drake_prosthesis.models.names import SOCKET_FRAME
 from drake_prosthesis.models.params import ModelParams
 from drake_prosthesis.plant.planar_model import PlanarModel
 
@@ -193,17 +192,9 @@ class GaitSolution:
 
 
 # --- helpers --------------------------------------------------------------------
-def _bernstein(degree: int, s) -> np.ndarray:
-    ps, pt = [1.0], [1.0]
-    for _ in range(degree):
-        ps.append(ps[-1] * s)
-        pt.append(pt[-1] * (1.0 - s))
-    return np.array([comb(degree, k) * ps[k] * pt[degree - k] for k in range(degree + 1)])
-
-
 def stance_angle(model: PinnedModel, q, v):
     """θ and θ̇ of the phase variable on a pinned model (the sole is at the origin)."""
-    (x, z), (xd, zd) = model.point_state(q, v, SOCKET)
+    (x, z), (xd, zd) = model.point_state(q, v, SOCKET_FRAME)
     sx, sz = model.point(q, model.stance_sole)
     x, z = x - sx, z - sz
     return np.arctan2(x, z), (z * xd - x * zd) / (x * x + z * z)
@@ -242,8 +233,7 @@ def data_targets(human: HumanGait, full: PlanarModel, options: GaitOptions) -> T
     for percent, lead, trail in ((0.0, "prosthesis_sole", "left_sole"),
                                  (50.0, "left_sole", "prosthesis_sole")):
         q = _posed_full_q(full, human, percent, lean)
-        full.set_state(q, np.zeros(full.nv))
-        steps.append(full.point_position(lead)[0] - full.point_position(trail)[0])
+        steps.append(full.point_position(q, lead)[0] - full.point_position(q, trail)[0])
     step = float(np.mean(steps))
     if step <= 0.05:
         raise UserError(f"{human.source}: the data's heel-strike pose has no forward step "
@@ -295,21 +285,6 @@ class _Domain:
         return np.array([self.dircol.time_step(k)[0] for k in range(self.n - 1)])
 
 
-def _bernstein_derivatives(degree: int, s: float):
-    """Bernstein basis values and their first and second derivatives at s."""
-    b = _bernstein(degree, s)
-    b1 = np.zeros(degree + 1)
-    b2 = np.zeros(degree + 1)
-    low = _bernstein(degree - 1, s)
-    b1[:-1] -= degree * low
-    b1[1:] += degree * low
-    low2 = _bernstein(degree - 2, s) * degree * (degree - 1)
-    b2[:-2] += low2
-    b2[1:-1] -= 2 * low2
-    b2[2:] += low2
-    return b, b1, b2
-
-
 class KnotConstraint:
     """Everything asked of one knot, as one function of (x, u, α, θ⁺, θ⁻).
 
@@ -322,7 +297,7 @@ class KnotConstraint:
     def __init__(self, d: _Domain, mu: float, weight: float, boundary: bool, with_zd: bool):
         self.d, self.mu, self.weight = d, mu, weight
         self.boundary, self.with_zd = boundary, with_zd
-        self.frames = (SOCKET, d.spec.swing_sole)
+        self.frames = (SOCKET_FRAME, d.spec.swing_sole)
 
     def __call__(self, z):
         z = np.asarray(z)
@@ -361,7 +336,7 @@ class KnotConstraint:
         jac += [dF[1] / w, (mu * dF[1] - dF[0]) / w, (mu * dF[1] + dF[0]) / w]
 
         # phase variable θ, θ̇ of the socket about the stance sole (at the origin)
-        (sv, sd) = t.points[SOCKET]
+        (sv, sd) = t.points[SOCKET_FRAME]
         rx, rz, rxd, rzd = sv
         n2 = rx * rx + rz * rz
         theta = math.atan2(rx, rz)
@@ -381,7 +356,7 @@ class KnotConstraint:
         dtaud = dthd / span
         dtaud[-2] = theta_dot / span**2
         dtaud[-1] = -theta_dot / span**2
-        b, b1, b2 = _bernstein_derivatives(alpha.shape[1] - 1, tau)
+        b, b1, b2 = bernstein_derivatives(alpha.shape[1] - 1, tau)
         B, B1, B2 = alpha @ b, alpha @ b1, alpha @ b2
         for i, qi in enumerate(d.out_q):
             row = -B1[i] * dtau
@@ -516,7 +491,7 @@ class GaitProblem:
                                             np.zeros(len(OUTPUTS)), d.u(k))
         if o.bezier_smoothness_weight > 0.0:
             grid = np.linspace(0.0, 1.0, 101)
-            A2 = np.array([_bernstein_derivatives(o.bezier_degree, g)[2] for g in grid])
+            A2 = np.array([bernstein_derivatives(o.bezier_degree, g)[2] for g in grid])
             H = 2 * o.bezier_smoothness_weight * A2.T @ A2 / len(grid)
             for j in range(len(OUTPUTS)):
                 self.prog.AddQuadraticCost(H, np.zeros(o.bezier_degree + 1), d.alpha[j],
@@ -544,13 +519,12 @@ class GaitProblem:
         Ta = a.model.full_velocity_map(names, qa)
         Tb = b.model.full_velocity_map(names, qb)
         ad = np.asarray(z).dtype == object
-        plant, ctx = (self.full_ad, self.full_ad_context) if ad else (
-            self.full.plant, self.full.context)
-        plant.SetPositions(ctx, q_full)
-        if not ad:
-            self.full.invalidate()  # its context was written directly
+        if ad:
+            plant, ctx = self.full_ad, self.full_ad_context
+            plant.SetPositions(ctx, q_full)
+        else:
+            plant, ctx = self.full.plant, self.full.context_at(q_full)
         D = plant.CalcMassMatrix(ctx)
-        from pydrake.multibody.tree import JacobianWrtVariable
         J = plant.CalcJacobianTranslationalVelocity(
             ctx, JacobianWrtVariable.kV, plant.GetFrameByName(b.spec.stance_sole), np.zeros(3),
             plant.world_frame(), plant.world_frame())[[0, 2]]
@@ -716,11 +690,4 @@ class GaitProblem:
 def _r(x: float) -> float:
     """Rounded for a stable, readable gait file (12 significant digits)."""
     return float(f"{float(x):.12g}")
-
-
-def solve_gait(human: HumanGait, options: GaitOptions | None = None,
-               params: ModelParams | None = None,
-               progress: Callable[[int, float], None] | None = None) -> GaitSolution:
-    """Builds and solves the gait optimization for ``human``."""
-    return GaitProblem(human, options, params).solve(progress)
 

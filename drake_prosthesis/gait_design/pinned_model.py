@@ -41,15 +41,13 @@ from pydrake.multibody.tree import (
 )
 
 from drake_prosthesis.models.generation import generate_urdf
+from drake_prosthesis.models.names import BASE_JOINTS, INTERFACE_JOINTS, XZ
 from drake_prosthesis.models.params import ModelParams
-from drake_prosthesis.plant.constraints import INTERFACE_JOINTS
 
 PIN = "stance_pin"
 #: The force-reading sliders under the pin (``knot_terms`` only).
 SLIDERS = ("ground_x", "ground_z")
-BASE_JOINTS = ("base_x", "base_z", "base_pitch")
 TORSO = "torso"
-XZ = [0, 2]
 
 
 def _welded_source(params: ModelParams) -> MultibodyPlant:
@@ -60,19 +58,14 @@ def _welded_source(params: ModelParams) -> MultibodyPlant:
     return plant
 
 
-def _reroot(src: MultibodyPlant, root_body: str, sliders: bool = False) -> MultibodyPlant:
-    """The tree of ``src`` without its floating base, hung from the world at ``root_body``.
-
-    With ``sliders`` the pin sits on two prismatic joints (world x, z): held
-    at rest, their generalized forces are the ground's force on the foot.
-    """
+def _joints_from(src: MultibodyPlant, root_body: str) -> list[tuple]:
+    """The joints of ``src`` but its floating base, breadth first from ``root_body``:
+    (joint, True when it is traversed parent → child)."""
     edges = collections.defaultdict(list)
     joints = [src.get_joint(i) for i in src.GetJointIndices()]
-    joints = [j for j in joints if j.name() not in BASE_JOINTS]
-    for j in joints:
+    for j in (j for j in joints if j.name() not in BASE_JOINTS):
         edges[j.parent_body().name()].append(j)
         edges[j.child_body().name()].append(j)
-    dst = MultibodyPlant(0.0)
     order, seen, queue = [], {root_body}, collections.deque([root_body])
     while queue:
         name = queue.popleft()
@@ -83,6 +76,17 @@ def _reroot(src: MultibodyPlant, root_body: str, sliders: bool = False) -> Multi
                 seen.add(other)
                 order.append((j, name == j.parent_body().name()))
                 queue.append(other)
+    return order
+
+
+def _reroot(src: MultibodyPlant, root_body: str, sliders: bool = False) -> MultibodyPlant:
+    """The tree of ``src`` without its floating base, hung from the world at ``root_body``.
+
+    With ``sliders`` the pin sits on two prismatic joints (world x, z): held
+    at rest, their generalized forces are the ground's force on the foot.
+    """
+    order = _joints_from(src, root_body)
+    dst = MultibodyPlant(0.0)
     bodies = {}
     for name in [root_body] + [
             (j.child_body() if fwd else j.parent_body()).name() for j, fwd in order]:
@@ -333,14 +337,13 @@ class PinnedModel:
     def from_full(self, full, q: np.ndarray, v: np.ndarray | None = None):
         """(q, q̇) of this chain from a full-model state (a ``PlanarModel``) whose
         stance sole is at rest (the pin angle is the sole's pitch, in (−π, π])."""
-        full.set_state(q, np.zeros(full.nv) if v is None else v)
         out_q = np.zeros(self.nq)
         out_v = np.zeros(self.nv)
         for i, n in enumerate(self.joint_names):
             if n == PIN:
-                out_q[i] = full.frame_pitch(self.stance_sole)
+                out_q[i] = full.frame_pitch(q, self.stance_sole)
                 if v is not None:
-                    out_v[i] = full.frame_twist_jacobian(self.stance_sole)[2] @ v
+                    out_v[i] = full.frame_twist_jacobian(q, self.stance_sole)[2] @ v
             else:
                 out_q[i] = q[full.q_index(n)]
                 if v is not None:
