@@ -49,8 +49,9 @@ ISSUE_MUTATIONS = (
      "self.gamma = float(", "self.gamma = 0.1 * float("),
     ("drop the Coriolis term from H in the estimator",
      "drake_prosthesis/estimation/force_estimator.py",
-     "model.mass_matrix() @ qdd_est + model.bias()",
-     "model.mass_matrix() @ qdd_est - model.plant.CalcGravityGeneralizedForces(model.context)"),
+     "model.mass_matrix(q_prev) @ qdd_est + model.bias(q_prev, v_prev)",
+     "model.mass_matrix(q_prev) @ qdd_est"
+     " - model.plant.CalcGravityGeneralizedForces(model.context_at(q_prev))"),
 )
 
 

@@ -72,7 +72,8 @@ class Tick:
         port("domain").FixValue(c, [float(domain)])
         port("swing_phase").FixValue(c, np.array(phase, float))
         port("F_hat").FixValue(c, self.F_hat)
-        port("F_f").FixValue(c, self.F_f)
+        if self.ctrl.HasInputPort("F_f"):      # declared only for a law that needs it
+            port("F_f").FixValue(c, self.F_f)
 
     def run(self, t: float = 0.0) -> dict:
         """The controller's periodic tick at ``t`` (a multiple of its period)."""
@@ -86,9 +87,7 @@ class Tick:
 
 
 def _stance_outputs(model, q, v):
-    g = GAIT.domain("ps").prosthesis_part()
-    return output_terms(model, q, v, g.outputs, g.curves, g.stance_foot, g.theta_plus,
-                        g.theta_minus)
+    return output_terms(model, q, v, GAIT.domain("ps").prosthesis_part())
 
 
 @pytest.mark.parametrize("law, force", [("id-clf-qp-ff", "exact"), ("id-clf-qp", "none"),
@@ -283,17 +282,16 @@ def test_oracle_force_is_eq3_under_the_full_order_feedback_linearizing_torque(fu
     """Under the oracle's u every output has ÿ = ν (human: −K_p y − K_d ẏ, prosthesis:
     ν_pd) in a KKT solve of eq. 1-3, and its F_f is that solve's interface multiplier."""
     plant = HumanProsthesisPlant(full_sim)
-    human = HumanController(plant, GAIT, HumanControlConfig(kp=400.0, kd=40.0))
+    constraints = plant.constraints_per_domain()
+    human = HumanController(full_sim, constraints, GAIT, HumanControlConfig(kp=400.0, kd=40.0))
     clf = RESCLF(1, 0.05)
-    oracle = InteractionForceOracle(plant, GAIT, human, clf)
+    oracle = InteractionForceOracle(full_sim, constraints, GAIT, human, clf)
     q, v = random_state(full_sim, seed)
     u, F_f = oracle.feedback_linearizing_torque(q, v, domain)
-    full_sim.set_state(q, v)
-    anchor = full_sim.point_position(plant.feet[domain])
+    anchor = full_sim.point_position(q, plant.feet[domain])
     sol = solve_constrained(full_sim, plant.constraints(domain, anchor), q, v, u)
     g = GAIT.domain(("ps", "pns")[domain])
-    out = output_terms(full_sim, q, v, g.outputs, g.curves, g.stance_foot, g.theta_plus,
-                       g.theta_minus)
+    out = output_terms(full_sim, q, v, g)
     ydd = out.J @ sol.vdot + out.Jdot_v
     for i, joint in enumerate(g.outputs):
         if joint.startswith("prosthesis_"):
@@ -313,8 +311,7 @@ def test_swing_feedback_linearization_function_solves_the_joint_rows(sub_sim):
     knee = sub_sim.v_index("prosthesis_knee")
     F = np.array([1.0, 2.0, 3.0, 4.0])
     u = swing_feedback_linearization(sub_sim, q, v, [knee], np.array([7.0]), F)
-    sub_sim.set_state(q, v)
-    qdd = np.linalg.solve(sub_sim.mass_matrix(), sub_sim.B @ u + F - sub_sim.bias())
+    qdd = np.linalg.solve(sub_sim.mass_matrix(q), sub_sim.B @ u + F - sub_sim.bias(q, v))
     assert qdd[knee] == pytest.approx(7.0)
 
 
@@ -523,7 +520,8 @@ def test_human_controller_system_outputs_its_torque_held_or_continuous(full_sim,
     """Held (rate > 0): u_r is the law at the last tick, on the ticks of 1/rate from 0;
     continuous (rate 0): the law at this instant's inputs."""
     plant = HumanProsthesisPlant(full_sim)
-    human = HumanController(plant, GAIT, HumanControlConfig(rate_hz=rate))
+    human = HumanController(full_sim, plant.constraints_per_domain(), GAIT,
+                            HumanControlConfig(rate_hz=rate))
     simulator = Simulator(human)
     context = simulator.get_mutable_context()
     q, v = random_state(full_sim, 1)

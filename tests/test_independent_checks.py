@@ -74,14 +74,12 @@ def _y_by_hand(model, q, g: DomainGait) -> np.ndarray:
 
 def _outputs(model, q, v, g: DomainGait):
     """The code under test: the outputs' terms of eq. "yddot"."""
-    return output_terms(model, q, v, g.outputs, g.curves, g.stance_foot, g.theta_plus,
-                        g.theta_minus)
+    return output_terms(model, q, v, g)
 
 
 def _phase(model, q, v, g: DomainGait):
     """The code under test: the phase variable's τ, τ̇, J_τ, J̇_τ q̇."""
-    model.set_state(q, v)
-    return phase(model, g.stance_foot, g.theta_plus, g.theta_minus, v)
+    return phase(model, q, v, g.stance_foot, g.theta_plus, g.theta_minus)
 
 
 def _motion(model, seed: int, interface_rigid: bool):
@@ -301,7 +299,7 @@ WINTER_LITERAL = {"torso": (0.678, 0.496, 0.818 - 0.530),
 
 def _inertia_about_com(model, body: str) -> tuple[float, np.ndarray, float]:
     b = model.plant.GetBodyByName(body)
-    M = b.CalcSpatialInertiaInBodyFrame(model.context)
+    M = b.CalcSpatialInertiaInBodyFrame(model.context_at(np.zeros(model.nq)))
     com = M.get_com()
     return M.get_mass(), com, M.Shift(com).CalcRotationalInertia().get_moments()[1]
 
@@ -489,14 +487,13 @@ def test_qp_contact_multiplier_is_the_grounds_push_at_rest(sub_sim):
     leg, its CoM not quite over the sole, starts to tip, so λ_x is small, not 0)."""
     model = sub_sim
     q, v = np.zeros(model.nq), np.zeros(model.nv)
-    model.set_state(q, v)
-    q[model.q_index("base_z")] = -model.point_position("prosthesis_sole")[1]
+    q[model.q_index("base_z")] = -model.point_position(q, "prosthesis_sole")[1]
     g = DomainGait(name="ps", stance_foot="prosthesis_sole", theta_plus=-0.3,
                    theta_minus=0.3, outputs=["prosthesis_knee"], bezier=[[0.0] * 6])
     qp = IDCLFQP(ProsthesisSubsystem(model), RESCLF(1, 0.1), np.array([1e4]),
                  QPWeights(1e-10, 1e4))
     r = qp.solve(q, v, g, np.zeros(model.nv))
-    weight = model.plant.CalcTotalMass(model.context) * 9.81
+    weight = model.plant.CalcTotalMass(model.context_at(q)) * 9.81
     assert r.success
     assert r.lam[1] == pytest.approx(weight, rel=0.05) and abs(r.lam[0]) < 0.05 * weight
 
