@@ -28,6 +28,7 @@ from drake_prosthesis.control.prosthesis_controller import (
     Diagnostics,
     ProsthesisControlConfig,
     ProsthesisController,
+    force_source,
 )
 from drake_prosthesis.control.res_clf import RESCLF
 from drake_prosthesis.gait.bezier import bezier
@@ -590,3 +591,19 @@ def test_a_qp_with_non_finite_coefficients_is_not_solved_and_says_so(sub_sim):
     assert np.isnan(r.delta) and np.isnan(r.Vdot)
     assert (r.V, r.bound) == pytest.approx((good.V, good.bound))
     assert r.J_h == pytest.approx(good.J_h) and r.outputs.y == pytest.approx(good.outputs.y)
+
+
+# --- what the run after the restructure left alive ------------------------------------
+@pytest.mark.parametrize("stance, swing, swing_force, source", [
+    ("pd", "pd", "exact", "none"), ("id-clf-qp", "feedback-linearization", "none", "none"),
+    ("pd", "feedback-linearization", "estimate", "estimator"),
+    ("id-clf-qp-fest", "feedback-linearization", "none", "estimator"),
+    ("id-clf-qp-fest", "feedback-linearization", "exact", "oracle"),
+    ("id-clf-qp-ff", "pd", "estimate", "oracle")])
+def test_force_source_is_the_most_any_law_needs_and_only_the_oracle_gets_f_f(
+        sub_sim, stance, swing, swing_force, source):
+    config = ProsthesisControlConfig(stance=stance, swing=swing, swing_force=swing_force)
+    assert force_source(config) == source
+    ctrl = Tick(sub_sim, stance=stance, swing=swing, swing_force=swing_force).ctrl
+    assert ctrl.force_source == source
+    assert ctrl.HasInputPort("F_f") == (source == "oracle")

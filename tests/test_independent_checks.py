@@ -598,3 +598,61 @@ def test_qp_solution_is_the_optimum_of_its_matrices_to_solver_precision(sub_sim)
         assert r.success and r.u == pytest.approx(u, rel=1e-6, abs=1e-6), seed
         compared += 1
     assert compared >= 4
+
+
+# --- explicit model state: a second query at the same q with another v ---------------
+def test_queries_at_the_same_q_follow_a_new_velocity(full_sim, sub_sim):
+    """Every v-dependent term (τ̇, ẏ, J̇ q̇, H, the affine response, the QP's rows, the
+    human's and the oracle's torques, eq. 11's residual) asked at (q, v₁) and then at
+    (q, v₂) equals the same term from a fresh model asked at (q, v₂) only: nothing
+    v-dependent is kept per q alone."""
+    from conftest import load
+    from drake_prosthesis.control.human_controller import HumanControlConfig, HumanController
+    from drake_prosthesis.control.interaction_force_oracle import InteractionForceOracle
+    from drake_prosthesis.estimation.force_estimator import residual_dynamics
+    from drake_prosthesis.gait.gait_file import load_gait
+    from drake_prosthesis.plant.dynamics import affine_in_torque
+    from drake_prosthesis.plant.hybrid_plant import HumanProsthesisPlant
+
+    gait = load_gait()
+
+    def full_terms(model):
+        plant = HumanProsthesisPlant(model)
+        cons = plant.constraints_per_domain()
+        human = HumanController(model, cons, gait, HumanControlConfig())
+        oracle = InteractionForceOracle(model, cons, gait, human, RESCLF(1, 0.05))
+        g = gait.domain("ps")
+
+        def terms(q, v):
+            out = output_terms(model, q, v, g)
+            r = affine_in_torque(model, cons[PS], q, v)
+            return [out.y_dot, out.Jdot_v, [out.tau_dot], r.a, r.l,
+                    human.torque(q, v, np.array([3.0]), PS)[0],
+                    oracle.feedback_linearizing_torque(q, v, PS)[0]]
+        return terms
+
+    def sub_terms(model):
+        g = gait.domain("ps").prosthesis_part()
+        qp = IDCLFQP(ProsthesisSubsystem(model), RESCLF(1, 0.05), np.array([120.0]))
+
+        def terms(q, v):
+            ph = phase(model, q, v, g.stance_foot, g.theta_plus, g.theta_minus)
+            mats = qp.assemble(q, v, g, np.zeros(model.nv))
+            return [[ph.tau_dot, ph.Jdot_v], model.bias(q, v), mats.beq.copy(), mats.b.copy(),
+                    [mats.clf_ub], residual_dynamics(model, q, v, v + 0.1, 1e-3, np.ones(1),
+                                                     np.zeros(model.nv))]
+        return terms
+
+    for fixture, terms, name in ((full_sim, full_terms, "human_prosthesis"),
+                                 (sub_sim, sub_terms, "prosthesis")):
+        q, v1 = _motion(fixture, 3, interface_rigid=True)[:2]
+        v2 = v1 + np.random.default_rng(4).normal(size=fixture.nv)
+        if name == "human_prosthesis":
+            for j in ("socket_x", "socket_z", "socket_pitch"):
+                v2[fixture.v_index(j)] = 0.0
+        on_fixture = terms(fixture)             # the systems built before the queries
+        on_fixture(q, v1)
+        again = on_fixture(q, v2)
+        fresh = terms(load(name, "sim"))(q, v2)
+        for a, b in zip(again, fresh, strict=True):
+            assert np.asarray(a) == pytest.approx(np.asarray(b), rel=1e-12, abs=1e-12)
