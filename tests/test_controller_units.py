@@ -31,6 +31,7 @@ from drake_prosthesis.control.prosthesis_controller import (
     force_source,
 )
 from drake_prosthesis.control.res_clf import RESCLF
+from drake_prosthesis.estimation.force_estimator import ForceEstimator
 from drake_prosthesis.gait.bezier import bezier
 from drake_prosthesis.gait.gait_file import load_gait
 from drake_prosthesis.gait.outputs import output_terms
@@ -467,7 +468,6 @@ class _Estimator:
     """A ForceEstimator with fixed inputs, ticked one period at a time."""
 
     def __init__(self, model, n: int, period: float = 1e-3):
-        from drake_prosthesis.estimation.force_estimator import ForceEstimator
         self.est = ForceEstimator(model, period, n)
         self.simulator = Simulator(self.est)
         self.context = self.simulator.get_mutable_context()
@@ -511,7 +511,6 @@ def test_estimator_skips_a_nan_sample_and_differences_across_the_gap(sub_sim):
 
 
 def test_estimator_refuses_n_below_1(sub_sim):
-    from drake_prosthesis.estimation.force_estimator import ForceEstimator
     with pytest.raises(ValueError, match="^n_average must be >= 1$"):
         ForceEstimator(sub_sim, 1e-3, 0)
 

@@ -19,16 +19,20 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource
 
-from conftest import care_by_hand
+from conftest import care_by_hand, load
+from drake_prosthesis.control.human_controller import HumanControlConfig, HumanController
 from drake_prosthesis.control.id_clf_qp import IDCLFQP, QPWeights
+from drake_prosthesis.control.interaction_force_oracle import InteractionForceOracle
 from drake_prosthesis.control.prosthesis_controller import Diagnostics
 from drake_prosthesis.control.res_clf import RESCLF
-from drake_prosthesis.estimation.force_estimator import ForceEstimator
-from drake_prosthesis.gait.gait_file import DomainGait
+from drake_prosthesis.estimation.force_estimator import ForceEstimator, residual_dynamics
+from drake_prosthesis.gait.gait_file import DomainGait, load_gait
 from drake_prosthesis.gait.outputs import output_terms
 from drake_prosthesis.gait.phase_variable import phase
 from drake_prosthesis.models.params import ModelParams
-from drake_prosthesis.plant.hybrid_plant import PNS, PS
+from drake_prosthesis.plant.constraints import InterfaceConstraint, PointContact
+from drake_prosthesis.plant.dynamics import affine_in_torque, solve_constrained
+from drake_prosthesis.plant.hybrid_plant import PNS, PS, HumanProsthesisPlant
 from drake_prosthesis.plant.subsystem import ProsthesisSubsystem
 from drake_prosthesis.sim.metrics import (
     closed_loop_clf_fraction,
@@ -504,9 +508,6 @@ def test_constrained_dynamics_with_baumgarte_and_external_force(full_sim, alpha)
     """D q̈ + H = B u + τ_ext + J_hᵀ λ_h (Drake's D, H) and, with Baumgarte rate α,
     J_h q̈ + J̇_h q̇ = −2α J_h q̇ − α² h: the interface and the stance foot both off
     their constraint (h ≠ 0, J_h q̇ ≠ 0)."""
-    from drake_prosthesis.plant.constraints import InterfaceConstraint, PointContact
-    from drake_prosthesis.plant.dynamics import affine_in_torque, solve_constrained
-
     model = full_sim
     q, v = np.random.default_rng(5).normal(scale=0.3, size=(2, model.nq))
     anchor = (0.05, -0.02)
@@ -606,14 +607,6 @@ def test_queries_at_the_same_q_follow_a_new_velocity(full_sim, sub_sim):
     human's and the oracle's torques, eq. 11's residual) asked at (q, v₁) and then at
     (q, v₂) equals the same term from a fresh model asked at (q, v₂) only: nothing
     v-dependent is kept per q alone."""
-    from conftest import load
-    from drake_prosthesis.control.human_controller import HumanControlConfig, HumanController
-    from drake_prosthesis.control.interaction_force_oracle import InteractionForceOracle
-    from drake_prosthesis.estimation.force_estimator import residual_dynamics
-    from drake_prosthesis.gait.gait_file import load_gait
-    from drake_prosthesis.plant.dynamics import affine_in_torque
-    from drake_prosthesis.plant.hybrid_plant import HumanProsthesisPlant
-
     gait = load_gait()
 
     def full_terms(model):
@@ -626,7 +619,8 @@ def test_queries_at_the_same_q_follow_a_new_velocity(full_sim, sub_sim):
         def terms(q, v):
             out = output_terms(model, q, v, g)
             r = affine_in_torque(model, cons[PS], q, v)
-            return [out.y_dot, out.Jdot_v, [out.tau_dot], r.a, r.l,
+            sol = solve_constrained(model, cons[PNS], q, v, np.ones(model.B.shape[1]))
+            return [out.y_dot, out.Jdot_v, [out.tau_dot], r.a, r.l, sol.vdot, sol.lam,
                     human.torque(q, v, np.array([3.0]), PS)[0],
                     oracle.feedback_linearizing_torque(q, v, PS)[0]]
         return terms
