@@ -603,10 +603,10 @@ def test_qp_solution_is_the_optimum_of_its_matrices_to_solver_precision(sub_sim)
 
 # --- explicit model state: a second query at the same q with another v ---------------
 def test_queries_at_the_same_q_follow_a_new_velocity(full_sim, sub_sim):
-    """Every v-dependent term (τ̇, ẏ, J̇ q̇, H, the affine response, the QP's rows, the
-    human's and the oracle's torques, eq. 11's residual) asked at (q, v₁) and then at
-    (q, v₂) equals the same term from a fresh model asked at (q, v₂) only: nothing
-    v-dependent is kept per q alone."""
+    """Every v-dependent term (τ̇, ẏ, J̇ q̇, H, the affine response, eq. 1-3, the QP's
+    rows, the human's and the oracle's torques, eq. 11's residual) asked at (q, v₁) and
+    then at (q, v₂) — or at (q₁, v) and then (q₂, v) — equals the same term from a
+    fresh model asked at the second state only: nothing is memoized on half a state."""
     gait = load_gait()
 
     def full_terms(model):
@@ -639,14 +639,16 @@ def test_queries_at_the_same_q_follow_a_new_velocity(full_sim, sub_sim):
 
     for fixture, terms, name in ((full_sim, full_terms, "human_prosthesis"),
                                  (sub_sim, sub_terms, "prosthesis")):
-        q, v1 = _motion(fixture, 3, interface_rigid=True)[:2]
-        v2 = v1 + np.random.default_rng(4).normal(size=fixture.nv)
+        q1, v1 = _motion(fixture, 3, interface_rigid=True)[:2]
+        rng = np.random.default_rng(4)
+        q2, v2 = q1 + rng.normal(scale=0.1, size=fixture.nq), v1 + rng.normal(size=fixture.nv)
         if name == "human_prosthesis":
             for j in ("socket_x", "socket_z", "socket_pitch"):
-                v2[fixture.v_index(j)] = 0.0
+                q2[fixture.q_index(j)] = v2[fixture.v_index(j)] = 0.0
         on_fixture = terms(fixture)             # the systems built before the queries
-        on_fixture(q, v1)
-        again = on_fixture(q, v2)
-        fresh = terms(load(name, "sim"))(q, v2)
-        for a, b in zip(again, fresh, strict=True):
-            assert np.asarray(a) == pytest.approx(np.asarray(b), rel=1e-12, abs=1e-12)
+        for first, second in (((q1, v1), (q1, v2)), ((q1, v2), (q2, v2))):
+            on_fixture(*first)                  # then the same q, or the same v
+            again = on_fixture(*second)
+            fresh = terms(load(name, "sim"))(*second)
+            for a, b in zip(again, fresh, strict=True):
+                assert np.asarray(a) == pytest.approx(np.asarray(b), rel=1e-12, abs=1e-12)
