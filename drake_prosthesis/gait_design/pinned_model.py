@@ -9,7 +9,8 @@ welded. That is a MultibodyPlant without constraints — what Drake's
 simulation configuration).
 
 The chain is re-rooted from the same generated model
-(``generate_urdf(..., weld_interface=True)``): every body keeps its own
+(``generate_urdf(..., weld_interface=True)``) by ``plant.stance_pinned.reroot``, the
+same construction the hybrid plant's fast dynamics use: every body keeps its own
 frame, mass and inertia, so named frames (``prosthesis_thigh`` = the socket,
 ``left_sole``, ``torso`` = the hip) mean the same points as in the full model.
 A joint crossed against its original parent → child direction gets its frames
@@ -24,30 +25,18 @@ origin (the hip) in the world, with the sole at ``anchor``.
 
 from __future__ import annotations
 
-import collections
 import dataclasses as dc
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, InitializeAutoDiff
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import (
-    FixedOffsetFrame,
-    JacobianWrtVariable,
-    PrismaticJoint,
-    RevoluteJoint,
-    SpatialInertia,
-    WeldJoint,
-)
+from pydrake.multibody.tree import JacobianWrtVariable
 
 from drake_prosthesis.models.generation import generate_urdf
-from drake_prosthesis.models.names import BASE_JOINTS, INTERFACE_JOINTS, XZ
+from drake_prosthesis.models.names import INTERFACE_JOINTS, XZ
 from drake_prosthesis.models.params import ModelParams
-
-PIN = "stance_pin"
-#: The force-reading sliders under the pin (``knot_terms`` only).
-SLIDERS = ("ground_x", "ground_z")
-TORSO = "torso"
+from drake_prosthesis.plant.stance_pinned import PIN, SLIDERS, TORSO, reroot
 
 
 def _welded_source(params: ModelParams) -> MultibodyPlant:
@@ -56,76 +45,6 @@ def _welded_source(params: ModelParams) -> MultibodyPlant:
         generate_urdf(params, "human_prosthesis", "sim", weld_interface=True), "urdf")
     plant.Finalize()
     return plant
-
-
-def _joints_from(src: MultibodyPlant, root_body: str) -> list[tuple]:
-    """The joints of ``src`` but its floating base, breadth first from ``root_body``:
-    (joint, True when it is traversed parent → child)."""
-    edges = collections.defaultdict(list)
-    joints = [src.get_joint(i) for i in src.GetJointIndices()]
-    for j in (j for j in joints if j.name() not in BASE_JOINTS):
-        edges[j.parent_body().name()].append(j)
-        edges[j.child_body().name()].append(j)
-    order, seen, queue = [], {root_body}, collections.deque([root_body])
-    while queue:
-        name = queue.popleft()
-        for j in edges[name]:
-            other = j.child_body().name() if j.parent_body().name() == name else \
-                j.parent_body().name()
-            if other not in seen:
-                seen.add(other)
-                order.append((j, name == j.parent_body().name()))
-                queue.append(other)
-    return order
-
-
-def _reroot(src: MultibodyPlant, root_body: str, sliders: bool = False) -> MultibodyPlant:
-    """The tree of ``src`` without its floating base, hung from the world at ``root_body``.
-
-    With ``sliders`` the pin sits on two prismatic joints (world x, z): held
-    at rest, their generalized forces are the ground's force on the foot.
-    """
-    order = _joints_from(src, root_body)
-    dst = MultibodyPlant(0.0)
-    bodies = {}
-    for name in [root_body] + [
-            (j.child_body() if fwd else j.parent_body()).name() for j, fwd in order]:
-        body = src.GetBodyByName(name)
-        bodies[name] = dst.AddRigidBody(name, body.default_spatial_inertia())
-    pin_parent = dst.world_frame()
-    if sliders:
-        sx = dst.AddRigidBody(f"{SLIDERS[0]}_link", SpatialInertia.Zero())
-        sz = dst.AddRigidBody(f"{SLIDERS[1]}_link", SpatialInertia.Zero())
-        dst.AddJoint(PrismaticJoint(SLIDERS[0], dst.world_frame(), sx.body_frame(),
-                                    [1.0, 0.0, 0.0]))
-        dst.AddJoint(PrismaticJoint(SLIDERS[1], sx.body_frame(), sz.body_frame(),
-                                    [0.0, 0.0, 1.0]))
-        pin_parent = sz.body_frame()
-    dst.AddJoint(RevoluteJoint(PIN, pin_parent, bodies[root_body].body_frame(),
-                               [0.0, 1.0, 0.0]))
-    for j, forward in order:
-        X_PF = j.frame_on_parent().GetFixedPoseInBodyFrame()
-        X_CM = j.frame_on_child().GetFixedPoseInBodyFrame()
-        P, C = bodies[j.parent_body().name()], bodies[j.child_body().name()]
-        if forward:
-            a, X_a, b, X_b, sign = P, X_PF, C, X_CM, 1.0
-        else:
-            a, X_a, b, X_b, sign = C, X_CM, P, X_PF, -1.0
-        F = dst.AddFrame(FixedOffsetFrame(f"{j.name()}_inboard", a.body_frame(), X_a))
-        M = dst.AddFrame(FixedOffsetFrame(f"{j.name()}_outboard", b.body_frame(), X_b))
-        if j.type_name() == "revolute":
-            dst.AddJoint(RevoluteJoint(j.name(), F, M, sign * np.asarray(j.revolute_axis())))
-        elif j.type_name() == "weld":
-            X_FM = j.X_FM() if forward else j.X_FM().inverse()
-            dst.AddJoint(WeldJoint(j.name(), F, M, X_FM))
-        else:
-            raise ValueError(f"cannot re-root joint {j.name()} of type {j.type_name()}")
-    for i in src.GetJointActuatorIndices():
-        act = src.get_joint_actuator(i)
-        dst.AddJointActuator(act.name(), dst.GetJointByName(act.joint().name()),
-                             act.effort_limit())
-    dst.Finalize()
-    return dst
 
 
 def _angle_rows(plant: MultibodyPlant, frames: list[str]) -> dict[str, np.ndarray]:
@@ -167,11 +86,11 @@ class PinnedModel:
     def __init__(self, params: ModelParams, stance_sole: str, swing_sole: str):
         self.stance_sole, self.swing_sole = stance_sole, swing_sole
         src = _welded_source(params)
-        self.plant = _reroot(src, stance_sole)
+        self.plant = reroot(src, stance_sole)
         self.context = self.plant.CreateDefaultContext()
         self.plant_ad = self.plant.ToAutoDiffXd()
         self.context_ad = self.plant_ad.CreateDefaultContext()
-        sliders = _reroot(src, stance_sole, sliders=True)
+        sliders = reroot(src, stance_sole, sliders=True)
         self._sliders_ad = sliders.ToAutoDiffXd()
         self._sliders_context = self._sliders_ad.CreateDefaultContext()
         self.nq = self.plant.num_positions()

@@ -4,8 +4,13 @@ Continuous state x = (q, q̇) of the full-order model; the hybrid part is a
 discrete state vector (``HybridState``): the domain (ps = prosthesis stance,
 pns = prosthesis non-stance), the stance foot's anchor on the ground, the
 step count and a fall flag. In each domain the interface and the stance foot
-are holonomic constraints (eq. 1-2), solved with eq. 3 in a cache entry that
-the derivatives and the F_f / λ_g outputs share.
+are holonomic constraints (eq. 1-2). ``PlantConfig.dynamics`` picks how eq. 1-3
+are solved, in a cache entry that the derivatives and the F_f / λ_g outputs share:
+``drake`` (the default) by Drake's C++ on the domain's stance-pinned chain with the
+interface welded (``stance_pinned``: forward dynamics, the joint reaction forces for
+F_f and λ_g), ``reference`` by assembling and solving the KKT system of eq. 1-2 in
+Python (``dynamics.solve_constrained``). Both give the same q̈, F_f and λ_g on the
+constraint manifold (a test checks 1e-8).
 
 Events, in the style of Drake's ``examples/compass_gait``:
 
@@ -37,18 +42,23 @@ from drake_prosthesis.common.errors import UserError
 # DOMAINS, PS, PNS are also importable from here (their home is models.names).
 from drake_prosthesis.models.names import DOMAINS as DOMAINS
 from drake_prosthesis.models.names import PNS, PS
-from drake_prosthesis.plant.constraints import InterfaceConstraint, PointContact
+from drake_prosthesis.plant.constraints import InterfaceConstraint, PointContact, stack
 from drake_prosthesis.plant.dynamics import ConstrainedSolution, solve_constrained
 from drake_prosthesis.plant.impact_map import impact_map
 from drake_prosthesis.plant.planar_model import PlanarModel
+from drake_prosthesis.plant.stance_pinned import PinnedSolution, StancePinnedDynamics
 
 HybridState = namedview("HybridState", ["domain", "stance_x", "stance_z", "steps", "fell",
                                         "t_last_impact", "t_fall", "fall_cause"])
+_DOMAIN = HybridState._fields.index("domain")
+_ANCHOR = slice(HybridState._fields.index("stance_x"), HybridState._fields.index("stance_z") + 1)
 #: What a fall is, in the order of ``fall_cause``: the hip (torso frame
 #: origin) or the shoulder below the hip limit, or a knee on the ground.
 FALL_CAUSES = ("hip too low", "torso too low", "left knee on the ground",
                "prosthesis knee on the ground")
 FALL_POINTS = ("shoulder", "left_shank", "prosthesis_shank")
+#: How the plant solves eq. 1-3 (``PlantConfig.dynamics``).
+DYNAMICS = ("drake", "reference")
 
 
 @dc.dataclass
@@ -63,8 +73,14 @@ class PlantConfig:
     baumgarte_rate: float = 10.0
     #: A fall: the hip below this fraction of its standing height.
     fall_hip_height_fraction: float = 0.6
+    #: How eq. 1-3 are solved: "drake" (Drake's C++ on the stance-pinned chain) or
+    #: "reference" (the KKT system assembled in Python); the same physics.
+    dynamics: str = "drake"
 
     def validate(self, path: str) -> None:
+        if self.dynamics not in DYNAMICS:
+            raise UserError(f"{path}dynamics must be one of {', '.join(DYNAMICS)}, "
+                            f"not '{self.dynamics}'")
         if self.min_step_length_m < 0 or self.baumgarte_rate < 0:
             raise UserError(f"{path}min_step_length_m and baumgarte_rate must be >= 0")
         if not 0 < self.fall_hip_height_fraction < 1:
@@ -88,7 +104,7 @@ class HumanProsthesisPlant(LeafSystem):
         self.model = model
         self.config = config or PlantConfig()
         names = model.actuator_names()
-        self._u_r_idx, self._u_s_idx = model.actuator_split()
+        self._u_r_idx, self._u_s_idx = (np.array(i, dtype=int) for i in model.actuator_split())
         self.human_actuators = [names[i] for i in self._u_r_idx]
         self.prosthesis_actuators = [names[i] for i in self._u_s_idx]
         self.feet = {PS: f"prosthesis_{self.config.contact_point}",
@@ -104,6 +120,13 @@ class HumanProsthesisPlant(LeafSystem):
         self._solution = self.DeclareCacheEntry(
             "constrained dynamics (eq. 3)",
             ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._calc_solution))
+        self._multipliers = self.DeclareCacheEntry(
+            "F_f and lambda_g (eq. 3)",
+            ValueProducer(allocate=lambda: AbstractValue.Make(None),
+                          calc=self._calc_multipliers),
+            {self._solution.ticket()})
+        self._pinned = ({d: StancePinnedDynamics(model, self.feet[d]) for d in (PS, PNS)}
+                        if self.config.dynamics == "drake" else {})
 
         xc_only = {self.xc_ticket()}
         self.DeclareVectorOutputPort("x", model.nq + model.nv, self._output_x, xc_only)
@@ -165,22 +188,40 @@ class HumanProsthesisPlant(LeafSystem):
 
     # --- dynamics ------------------------------------------------------------
     def _calc_solution(self, context, value) -> None:
-        q, v = self.qv(context)
-        h = self.hybrid(context)
-        constraints = self.constraints(int(h.domain), (h.stance_x, h.stance_z))
+        x = context.get_continuous_state_vector().CopyToVector()
+        q, v = x[: self.nq], x[self.nq:]
+        h = context.get_discrete_state(0).get_value()     # read only, not copied
+        domain, anchor = int(h[_DOMAIN]), h[_ANCHOR].copy()
         external = (self.external_port.Eval(context) if self.external_port.HasValue(context)
                     else None)
-        sol = solve_constrained(self.model, constraints, q, v, self.actuation(context),
-                                self.config.baumgarte_rate, external)
+        if self._pinned:
+            sol = self._pinned[domain].solve(q, v, self.actuation(context), anchor,
+                                             self.config.baumgarte_rate, external)
+        else:
+            sol = solve_constrained(self.model, self.constraints(domain, anchor), q, v,
+                                    self.actuation(context), self.config.baumgarte_rate,
+                                    external)
         value.set_value(sol)
 
-    def solution(self, context) -> ConstrainedSolution:
+    def solution(self, context) -> ConstrainedSolution | PinnedSolution:
+        """q̈ (``.vdot``) of eq. 1-3 at the context's state and inputs."""
         return self._solution.Eval(context)
 
+    def _calc_multipliers(self, context, value) -> None:
+        sol = self.solution(context)
+        if isinstance(sol, ConstrainedSolution):
+            value.set_value((sol.multiplier("F_f"), sol.multiplier("lambda_g")))
+        else:
+            value.set_value(self._pinned[int(self.hybrid(context).domain)].multipliers(sol))
+
+    def multipliers(self, context) -> tuple[np.ndarray, np.ndarray]:
+        """(F_f, λ_g) of eq. 3 at the context's state and inputs."""
+        return self._multipliers.Eval(context)
+
     def DoCalcTimeDerivatives(self, context, derivatives) -> None:
-        _, v = self.qv(context)
-        derivatives.get_mutable_vector().SetFromVector(
-            np.concatenate([v, self.solution(context).vdot]))
+        vdot = self.solution(context).vdot
+        v = context.get_continuous_state_vector().CopyToVector()[self.nq:]
+        derivatives.get_mutable_vector().SetFromVector(np.concatenate([v, vdot]))
 
     # --- outputs -------------------------------------------------------------
     def _output_x(self, context, output: BasicVector) -> None:
@@ -196,14 +237,15 @@ class HumanProsthesisPlant(LeafSystem):
         output.SetAtIndex(0, self.hybrid(context).steps)
 
     def _output_F_f(self, context, output: BasicVector) -> None:
-        output.SetFromVector(self.solution(context).multiplier("F_f"))
+        output.SetFromVector(self.multipliers(context)[0])
 
     def _output_lambda_g(self, context, output: BasicVector) -> None:
-        output.SetFromVector(self.solution(context).multiplier("lambda_g"))
+        output.SetFromVector(self.multipliers(context)[1])
 
     def _output_residual(self, context, output: BasicVector) -> None:
-        c = self.solution(context).constraints
-        _, v = self.qv(context)
+        q, v = self.qv(context)
+        h = self.hybrid(context)
+        c = stack(self.model, self.constraints(int(h.domain), (h.stance_x, h.stance_z)), q, v)
         output.SetFromVector([np.abs(c.h).max(), np.abs(c.J @ v).max()])
 
     # --- hybrid events -------------------------------------------------------
