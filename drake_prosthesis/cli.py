@@ -48,6 +48,9 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--scenario", default="paper-sim")
     c.add_argument("--steps", type=int, default=None)
     c.add_argument("--out", type=Path, default=Path("out/compare"))
+    c.add_argument("--workers", type=int, default=1,
+                   help="run the variants in parallel on this many processes (Dask "
+                        "LocalCluster); 1 (default): one after another")
     c.add_argument("--no-progress", action="store_true")
 
     d = sub.add_parser("diagram", help="write the scenario's block diagram (DOT, SVG)")
@@ -141,7 +144,7 @@ def _compare(args) -> int:
     from drake_prosthesis.experiments.compare import format_claims, format_table, run_compare
 
     results, claims = run_compare(args.scenario, args.out / args.scenario, args.steps,
-                                  progress=not args.no_progress)
+                                  progress=not args.no_progress, workers=args.workers)
     print(format_table({k: r.summary for k, r in results.items()}))
     print()
     print(format_claims(claims))

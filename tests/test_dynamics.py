@@ -9,22 +9,14 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 
 from conftest import random_state
-from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.models.generation import generate_urdf
 from drake_prosthesis.models.params import ModelParams
-from drake_prosthesis.plant.constraints import InterfaceConstraint, JointLock, PointContact, stack
+from drake_prosthesis.plant.constraints import InterfaceConstraint, JointLock, PointContact
 from drake_prosthesis.plant.dynamics import (
     affine_in_torque,
     constraint_force_eq3,
     dynamics_terms,
     solve_constrained,
-)
-from drake_prosthesis.plant.hybrid_plant import (
-    DYNAMICS,
-    PNS,
-    PS,
-    HumanProsthesisPlant,
-    PlantConfig,
 )
 from drake_prosthesis.plant.impact_map import impact_map
 from drake_prosthesis.plant.subsystem import (
@@ -214,49 +206,3 @@ def test_memoized_terms_follow_the_state_given_and_are_read_only(full_sim):
     with pytest.raises(ValueError):
         J[0, 0] = 0.0
 
-
-def _on_manifold(model, plant, domain: int, seed: int):
-    """A random state of ``domain`` on its constraint manifold (h = 0, J_h q̇ = 0), with the
-    stance foot anchored where it is, and random torques and external generalized force."""
-    rng = np.random.default_rng(1000 + seed)
-    q, v = random_state(model, seed)
-    anchor = model.point_position(q, plant.feet[domain])
-    J = stack(model, plant.constraints(domain, anchor), q, v).J
-    N = np.linalg.svd(J)[2][J.shape[0]:].T          # a basis of J_h's null space
-    return q, N @ (N.T @ v), rng.normal(scale=30, size=model.B.shape[1]), \
-        rng.normal(scale=10, size=model.nv)
-
-
-def _plant_answer(plant, q, v, u, domain, external):
-    ctx = plant.CreateDefaultContext()
-    plant.set_initial_state(ctx, q, v, domain)
-    u_r, u_s = plant.model.actuator_split()
-    plant.GetInputPort("u_r").FixValue(ctx, u[u_r])
-    plant.GetInputPort("u_s").FixValue(ctx, u[u_s])
-    if external is not None:
-        plant.GetInputPort("external_force").FixValue(ctx, external)
-    xdot = plant.EvalTimeDerivatives(ctx).CopyToVector()
-    return (xdot[plant.nq:], plant.GetOutputPort("F_f").Eval(ctx),
-            plant.GetOutputPort("lambda_g").Eval(ctx))
-
-
-@pytest.mark.parametrize("config", ["sim", "full"])
-@pytest.mark.parametrize("domain", [PS, PNS])
-def test_drake_stance_pinned_path_equals_the_eq3_reference(request, config, domain):
-    """The plant's fast path (Drake's forward dynamics and joint reactions on the
-    stance-pinned chain) gives eq. 1-3's q̈, F_f and λ_g of the KKT reference, on random
-    states of the domain, with torques and a push (external generalized force) or not."""
-    model = request.getfixturevalue("full_sim" if config == "sim" else "full")
-    plants = [HumanProsthesisPlant(model, PlantConfig(dynamics=d)) for d in DYNAMICS]
-    for seed in range(4):
-        q, v, u, external = _on_manifold(model, plants[0], domain, seed)
-        for ext in (None, external):
-            drake, reference = (_plant_answer(p, q, v, u, domain, ext) for p in plants)
-            for a, b in zip(drake, reference, strict=True):
-                assert np.abs(a - b).max() < 1e-8 * max(1.0, np.abs(b).max())
-            assert np.abs(reference[1]).max() > 1.0   # F_f is not trivially zero
-
-
-def test_unknown_plant_dynamics_is_a_user_error():
-    with pytest.raises(UserError, match="dynamics must be one of drake, reference"):
-        PlantConfig(dynamics="fast").validate("plant.")

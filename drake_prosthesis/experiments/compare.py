@@ -1,13 +1,17 @@
 """``drake-prosthesis compare``: the controller variants side by side (paper §IV).
 
 Runs each stance law of a scenario, then writes a table of their summaries,
-the paper's claims as measured numbers with pass/fail, and the figures.
+the paper's claims as measured numbers with pass/fail, and the figures. With
+``workers`` > 1 the variants run in parallel, one per process of a Dask
+``LocalCluster`` (as ``sweep`` runs its studies); each run is deterministic, so the
+files are the same as one after another (only the wall-clock fields differ).
 """
 
 from __future__ import annotations
 
 import dataclasses as dc
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -131,22 +135,58 @@ def format_claims(claims: list[Claim]) -> str:
     return "\n".join(lines)
 
 
-def run_compare(scenario: str, out_dir: Path, steps: int | None = None,
-                progress: bool = True) -> tuple[dict[str, SimulationResult], list[Claim]]:
-    """Runs every variant of ``scenario``; writes table, claims, logs and figures."""
+def run_variant(scenario: str, controller: str, steps: int | None) -> SimulationResult:
+    """One variant's run (a task on a Dask worker, or in this process)."""
+    return simulate(load_scenario(scenario, controller=controller, steps=steps))
+
+
+def simulate_variants(scenario: str, steps: int | None, workers: int = 1,
+                      progress: bool = True, command: str = "compare"
+                      ) -> dict[str, SimulationResult]:
+    """Every variant of ``scenario``, in ``VARIANTS`` order: one after another
+    (``workers`` = 1) or on a LocalCluster of ``workers`` processes."""
     from tqdm import tqdm
 
+    if scenario not in VARIANTS:
+        raise UserError(f"{command} knows scenarios {', '.join(VARIANTS)}, not '{scenario}'")
+    if workers < 1:
+        raise UserError(f"{command}: --workers must be at least 1, got {workers}")
+    names = VARIANTS[scenario]
+    bar = tqdm(total=len(names), desc=f"{command} {scenario}", disable=not progress,
+               file=sys.stderr)
+    if workers == 1:
+        results = {}
+        for name in names:
+            results[name] = run_variant(scenario, name, steps)
+            bar.update()
+        bar.close()
+        return results
+    from distributed import Client, LocalCluster, as_completed
+
+    with LocalCluster(n_workers=min(workers, len(names)), threads_per_worker=1,
+                      processes=True, dashboard_address=":0") as cluster, \
+            Client(cluster) as client:
+        futures = {client.submit(run_variant, scenario, n, steps, pure=False): n
+                   for n in names}
+        for _ in as_completed(futures):
+            bar.update()
+        bar.close()
+        done = {futures[f]: f.result() for f in futures}
+    return {n: done[n] for n in names}
+
+
+def run_compare(scenario: str, out_dir: Path, steps: int | None = None,
+                progress: bool = True, workers: int = 1
+                ) -> tuple[dict[str, SimulationResult], list[Claim]]:
+    """Runs every variant of ``scenario`` (on ``workers`` processes); writes table,
+    claims, logs and figures."""
     # matplotlib (heavy) is loaded only when figures are drawn, not by the CLI parser.
     from drake_prosthesis.viz.figures import comparison_figures
 
-    if scenario not in VARIANTS:
-        raise UserError(f"compare knows scenarios {', '.join(VARIANTS)}, not '{scenario}'")
-    results = {}
-    for name in tqdm(VARIANTS[scenario], desc=f"compare {scenario}", disable=not progress):
-        config = load_scenario(scenario, controller=name, steps=steps)
-        results[name] = simulate(config)
-        write_npz(out_dir / f"{name}.npz", results[name].logs)
-        write_json(out_dir / f"{name}.json", results[name].summary)
+    results = simulate_variants(scenario, steps, workers, progress)
+    for name, result in results.items():
+        write_npz(out_dir / f"{name}.npz", result.logs)
+        write_json(out_dir / f"{name}.json", result.summary)
     n_steps = steps if steps is not None else load_scenario(scenario).steps
     claims = CLAIMS[scenario](results, n_steps)
     summaries = {k: r.summary for k, r in results.items()}

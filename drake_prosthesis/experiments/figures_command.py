@@ -29,13 +29,12 @@ import numpy as np
 from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.common.files import atomic_write_bytes, write_json, write_npz
 from drake_prosthesis.common.report import format_summary
-from drake_prosthesis.experiments.compare import VARIANTS
+from drake_prosthesis.experiments.compare import VARIANTS, simulate_variants
 from drake_prosthesis.gait_design.fit_figure import fit_figure_png
 from drake_prosthesis.gait_design.mocap import load_human_gait
 from drake_prosthesis.gait_design.optimization import GaitProblem
 from drake_prosthesis.gait_design.options import load_options
-from drake_prosthesis.sim.scenarios import load_scenario
-from drake_prosthesis.sim.simulation import SimulationResult, simulate
+from drake_prosthesis.sim.simulation import SimulationResult
 
 
 @dc.dataclass
@@ -55,6 +54,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=int, default=None, help="steps per run (without --log-dir)")
     p.add_argument("--gait-config", type=Path, default=None,
                    help="YAML of GaitOptions fields for the Fig. 3 gait optimization")
+    p.add_argument("--workers", type=int, default=1,
+                   help="run the variants in parallel on this many processes (without "
+                        "--log-dir); 1 (default): one after another")
     p.add_argument("--no-progress", action="store_true")
 
 
@@ -91,22 +93,16 @@ def load_results(log_dir: Path, scenario: str | None = None) -> dict[str, Simula
 
 
 def run_variants(scenario: str, steps: int | None, out_dir: Path | None = None,
-                 progress: bool = True) -> dict:
-    """Every controller variant of ``scenario``; logs saved to ``out_dir`` as compare does."""
-    from tqdm import tqdm
-
-
-    if scenario not in VARIANTS:
-        raise UserError(f"figures knows scenarios {', '.join(VARIANTS)}, not '{scenario}'")
+                 progress: bool = True, workers: int = 1) -> dict:
+    """Every controller variant of ``scenario`` (on ``workers`` processes); logs saved to
+    ``out_dir`` as compare does."""
     if steps is not None and steps < 1:
         raise UserError(f"figures: --steps must be at least 1, got {steps}")
-    results = {}
-    for name in tqdm(VARIANTS[scenario], desc=f"runs {scenario}", disable=not progress,
-                     file=sys.stderr):
-        results[name] = simulate(load_scenario(scenario, controller=name, steps=steps))
-        if out_dir is not None:
-            write_npz(out_dir / f"{name}.npz", results[name].logs)
-            write_json(out_dir / f"{name}.json", results[name].summary)
+    results = simulate_variants(scenario, steps, workers, progress, command="figures")
+    if out_dir is not None:
+        for name, result in results.items():
+            write_npz(out_dir / f"{name}.npz", result.logs)
+            write_json(out_dir / f"{name}.json", result.summary)
     return results
 
 
@@ -196,7 +192,8 @@ def run(args) -> int:
             raise UserError("figures: --steps is for new runs, not with --log-dir")
         results = load_results(args.log_dir, args.scenario)
     else:
-        results = run_variants(args.scenario, args.steps, args.out, not args.no_progress)
+        results = run_variants(args.scenario, args.steps, args.out, not args.no_progress,
+                               args.workers)
     written = paper_figures(results, args.out, args.gait_config, progress=not args.no_progress)
     print(format_written(written, results))
     print(f"\nwrote {sum(len(w.paths) for w in written)} files to {args.out}/")

@@ -1,0 +1,109 @@
+"""Performance work (issue 15) that must not change the physics or the results.
+
+The plant's fast path (Drake's C++ on the stance-pinned chain) against the eq. 1-3
+KKT reference; ``compare`` in parallel against one after another. No timing is
+asserted here (benchmarks/ measures it).
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from conftest import random_state
+from drake_prosthesis.common.errors import UserError
+from drake_prosthesis.plant.constraints import stack
+from drake_prosthesis.plant.hybrid_plant import (
+    DYNAMICS,
+    PNS,
+    PS,
+    HumanProsthesisPlant,
+    PlantConfig,
+)
+
+
+def _on_manifold(model, plant, domain: int, seed: int):
+    """A random state of ``domain`` on its constraint manifold (h = 0, J_h q̇ = 0), with the
+    stance foot anchored where it is, and random torques and external generalized force."""
+    rng = np.random.default_rng(1000 + seed)
+    q, v = random_state(model, seed)
+    anchor = model.point_position(q, plant.feet[domain])
+    J = stack(model, plant.constraints(domain, anchor), q, v).J
+    N = np.linalg.svd(J)[2][J.shape[0]:].T          # a basis of J_h's null space
+    return q, N @ (N.T @ v), rng.normal(scale=30, size=model.B.shape[1]), \
+        rng.normal(scale=10, size=model.nv)
+
+
+def _plant_answer(plant, q, v, u, domain, external):
+    ctx = plant.CreateDefaultContext()
+    plant.set_initial_state(ctx, q, v, domain)
+    u_r, u_s = plant.model.actuator_split()
+    plant.GetInputPort("u_r").FixValue(ctx, u[u_r])
+    plant.GetInputPort("u_s").FixValue(ctx, u[u_s])
+    if external is not None:
+        plant.GetInputPort("external_force").FixValue(ctx, external)
+    xdot = plant.EvalTimeDerivatives(ctx).CopyToVector()
+    return (xdot[plant.nq:], plant.GetOutputPort("F_f").Eval(ctx),
+            plant.GetOutputPort("lambda_g").Eval(ctx))
+
+
+@pytest.mark.parametrize("config", ["sim", "full"])
+@pytest.mark.parametrize("domain", [PS, PNS])
+def test_drake_stance_pinned_path_equals_the_eq3_reference(request, config, domain):
+    """The plant's fast path (Drake's forward dynamics and joint reactions on the
+    stance-pinned chain) gives eq. 1-3's q̈, F_f and λ_g of the KKT reference, on random
+    states of the domain, with torques and a push (external generalized force) or not."""
+    model = request.getfixturevalue("full_sim" if config == "sim" else "full")
+    plants = [HumanProsthesisPlant(model, PlantConfig(dynamics=d)) for d in DYNAMICS]
+    for seed in range(4):
+        q, v, u, external = _on_manifold(model, plants[0], domain, seed)
+        for ext in (None, external):
+            drake, reference = (_plant_answer(p, q, v, u, domain, ext) for p in plants)
+            for a, b in zip(drake, reference, strict=True):
+                assert np.abs(a - b).max() < 1e-8 * max(1.0, np.abs(b).max())
+            assert np.abs(reference[1]).max() > 1.0   # F_f is not trivially zero
+
+
+def test_unknown_plant_dynamics_is_a_user_error():
+    with pytest.raises(UserError, match="dynamics must be one of drake, reference"):
+        PlantConfig(dynamics="fast").validate("plant.")
+
+
+#: Summary fields that are wall-clock measurements, not results.
+WALL_CLOCK = ("wall_time_s", "real_time_factor", "qp_solve_us_median")
+
+
+def _results(summary: dict) -> str:
+    """The summary as its JSON file holds it (NaN compares equal there), wall clock out."""
+    return json.dumps({k: v for k, v in summary.items() if k not in WALL_CLOCK},
+                      sort_keys=True)
+
+
+def test_compare_on_two_workers_gives_the_runs_of_one_after_another():
+    """``compare --workers 2``: every variant's summary and logs as with one worker
+    (bit for bit, but for the wall-clock fields), in the same order."""
+    from drake_prosthesis.control.prosthesis_controller import Diagnostics
+    from drake_prosthesis.experiments.compare import VARIANTS, simulate_variants
+
+    timing = Diagnostics._fields.index("qp_solve_us")
+    serial = simulate_variants("paper-hardware", 1, workers=1, progress=False)
+    parallel = simulate_variants("paper-hardware", 1, workers=2, progress=False)
+    assert list(serial) == list(parallel) == list(VARIANTS["paper-hardware"])
+    for name, a in serial.items():
+        b = parallel[name]
+        assert _results(a.summary) == _results(b.summary), name
+        assert a.summary["steps_completed"] >= 1 or a.fell
+        for key, log in a.logs.items():
+            other = b.logs[key]
+            if key == "diagnostics":
+                log, other = np.delete(log, timing, axis=1), np.delete(other, timing, axis=1)
+            assert np.array_equal(log, other), (name, key)
+
+
+def test_compare_workers_below_one_is_a_user_error():
+    from drake_prosthesis.experiments.compare import simulate_variants
+
+    with pytest.raises(UserError, match="--workers must be at least 1"):
+        simulate_variants("paper-sim", 1, workers=0, progress=False)
