@@ -4,7 +4,10 @@ Benchmarks (``--only`` names): ``tick`` (one id-clf-qp-fest tick, QP updated in 
 against the same QP rebuilt every tick), ``sim`` (real-time factor of 10 s of paper-sim
 walking), ``gait`` (the gait solve, ``bench_gait``), ``memory`` (peak RSS of a 20-step
 ``drake-prosthesis simulate`` in a child process), ``scaling`` (wall time against the
-number of steps: a + b·steps, R²). Every row is median / min / max over the repeats of
+number of steps: a + b·steps, R²); issue 15's ``plant`` (the plant's derivative,
+Drake's stance-pinned path against the eq. 1-3 KKT reference, paired), ``highrate``
+(a 20-step id-clf-qp-fest run at 20 kHz) and ``compare`` (compare's runs on 1 and
+2 workers). Every row is median / min / max over the repeats of
 this run; ratios are taken within this run. ``--quick`` is a smoke test: fewer repeats
 and shorter runs (its numbers are not the targets' conditions).
 """
@@ -16,7 +19,7 @@ import statistics
 import sys
 import time
 
-BENCHMARKS = ("tick", "sim", "gait", "memory", "scaling")
+BENCHMARKS = ("tick", "sim", "gait", "memory", "scaling", "plant", "highrate", "compare")
 
 #: Issue 7's targets.
 TICK_TARGET_US = 150.0
@@ -25,6 +28,10 @@ RTF_TARGET = 3.0
 GAIT_TARGET_S = 60.0
 MEMORY_TARGET_B = 1024 ** 3
 TORQUE_TOL = 1e-6
+#: Issue 15's targets.
+HIGH_RATE_HZ = 20_000.0
+HIGH_RATE_TARGET_S = 90.0
+COMPARE_SPEEDUP_TARGET = 1.7
 
 
 class Table:
@@ -156,8 +163,52 @@ def bench_scaling(table: Table, quick: bool) -> None:
     table.add("scaling: linearity R²", "", r2s, fmt="{:.4f}")
 
 
+def bench_plant(table: Table, quick: bool) -> None:
+    from benchmarks.perf import derivative_times, walk_states
+
+    n_states, repeats = (40, 1) if quick else (200, 5)
+    urdf, states = walk_states(1, n_states)
+    log(f"plant: {len(states)} states of a walk, {repeats} passes")
+    r = derivative_times(states, urdf, repeats)
+    table.add("plant: derivative, eq. 3 KKT reference (CPU)", "µs", r["reference"])
+    table.add("plant: derivative, Drake stance-pinned (CPU)", "µs", r["drake"])
+    table.add("plant: ratio reference/drake (paired)", "×", r["ratio"], fmt="{:.2f}")
+    table.add("plant: |q̈_drake − q̈_reference| on the walk", "1/s²", r["max_dvdot"],
+              fmt="{:.1e}")
+
+
+def bench_highrate(table: Table, quick: bool) -> None:
+    from benchmarks.perf import high_rate_run
+
+    steps = 1 if quick else 20
+    s = high_rate_run(HIGH_RATE_HZ, steps)
+    log(f"highrate: {s['steps_completed']} steps at {HIGH_RATE_HZ:g} Hz in "
+        f"{s['total_wall_s']:.1f} s wall, {s['total_cpu_s']:.1f} s CPU")
+    name = f"highrate: {steps}-step -fest at {HIGH_RATE_HZ / 1e3:g} kHz"
+    table.add(f"{name}, wall", "s", [s["total_wall_s"]], f"≤ {HIGH_RATE_TARGET_S:g}",
+              s["total_wall_s"] <= HIGH_RATE_TARGET_S and s["steps_completed"] >= steps,
+              fmt="{:.1f}")
+    table.add(f"{name}, process CPU", "s", [s["total_cpu_s"]], fmt="{:.1f}")
+    table.add(f"{name}, steps walked", "steps", [s["steps_completed"]], fmt="{:.0f}")
+
+
+def bench_compare(table: Table, quick: bool) -> None:
+    from benchmarks.perf import compare_wall
+
+    steps = 1 if quick else 4
+    one, two = compare_wall(steps, 1), compare_wall(steps, 2)
+    log(f"compare: {steps}-step paper-sim variants in {one:.1f} s (1 worker), "
+        f"{two:.1f} s (2 workers)")
+    table.add(f"compare: {steps}-step paper-sim, 1 worker", "s", [one], fmt="{:.1f}")
+    table.add(f"compare: {steps}-step paper-sim, 2 workers", "s", [two], fmt="{:.1f}")
+    table.add("compare: speed-up 1 → 2 workers", "×", [one / two],
+              f"≥ {COMPARE_SPEEDUP_TARGET:g}", one / two >= COMPARE_SPEEDUP_TARGET,
+              fmt="{:.2f}")
+
+
 RUNNERS = {"tick": bench_tick, "sim": bench_sim, "gait": bench_gait, "memory": bench_memory,
-           "scaling": bench_scaling}
+           "scaling": bench_scaling, "plant": bench_plant, "highrate": bench_highrate,
+           "compare": bench_compare}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -13,7 +13,9 @@ J̄_fᵀ F_f (ID-CLF-QP+F_f), the residual-dynamics estimate 𝓕^avg (+F_est), 
 zero (the force-blind ID-CLF-QP). No inertia matrix is inverted.
 
 The program is built once with zero matrices; each tick only the
-coefficients change (``UpdateCoefficients``, ``set_bounds``) and OSQP solves.
+coefficients change (``UpdateCoefficients``, ``set_bounds``) and OSQP solves,
+warm-started from the last solved tick's Υ (the hard ticks near the CLF bound
+need far fewer ADMM iterations; the median tick is unchanged).
 """
 
 from __future__ import annotations
@@ -155,6 +157,8 @@ class IDCLFQP:
                            ("max_iter", self.weights.max_iter),
                            ("polishing", 1), ("verbose", 0)):
             self.options.SetOption(OsqpSolver.id(), key, value)
+        #: The last solved tick's Υ: OSQP's warm start (None after a failed tick).
+        self._warm: np.ndarray | None = None
         # Constant blocks of the matrices, filled in place each tick.
         self._Q = np.zeros((n, n))
         self._Q_regularization = 2.0 * self.weights.sigma * np.eye(n)
@@ -223,11 +227,14 @@ class IDCLFQP:
         """OSQP on ``prog``, and the result with V̇. ``variables`` is Υ, which must be
         ``prog``'s whole decision vector in creation order (read with ``get_x_val``)."""
         nv, nu, nh = self.sizes
+        if self._warm is not None:
+            prog.SetInitialGuess(variables, self._warm)
         t0 = time.perf_counter()
         result = self.solver.Solve(prog, None, self.options)
         solve_time = time.perf_counter() - t0
         status = int(result.get_solver_details().status_val)
         x = result.get_x_val()  # Υ is the program's whole decision vector, in order
+        self._warm = x if status == OSQP_SOLVED and np.all(np.isfinite(x)) else None
         qdd, u = x[:nv], x[nv:nv + nu]
         lam, delta = x[nv + nu:nv + nu + nh], float(x[-1])
         out = mats.outputs
