@@ -260,8 +260,11 @@ def test_hardware_sensors_equal_ideal_up_to_sole_offset_and_differencing(full_si
             (ideal[ik] - previous_knee) / T)
         assert hw[nq + vk] == pytest.approx(knee_rate, abs=1e-9)
         J = sub.point_jacobian(ideal[:nq], SOLE)
-        correction = np.linalg.solve(J[:, vxz], J[:, vk] * (knee_rate - ideal[nq + vk]))
-        np.testing.assert_allclose(hw[nq:][vxz], ideal[nq:][vxz] - correction, atol=1e-6)
+        # The hardware's base rate puts the sole at rest; the true sole moves by the
+        # plant's constraint-velocity residual J v (integration error, ~1e-6 m/s).
+        correction = np.linalg.solve(J[:, vxz], J[:, vk] * (knee_rate - ideal[nq + vk])
+                                     + J @ ideal[nq:])
+        np.testing.assert_allclose(hw[nq:][vxz], ideal[nq:][vxz] - correction, atol=1e-9)
         if k > 0:
             assert abs(knee_rate - ideal[nq + vk]) > 1e-3  # differencing is visible
         np.testing.assert_array_equal(rig.eval(rig.hardware, "domain"),
