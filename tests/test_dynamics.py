@@ -205,3 +205,4 @@ def test_memoized_terms_follow_the_state_given_and_are_read_only(full_sim):
         D[0, 0] = 0.0
     with pytest.raises(ValueError):
         J[0, 0] = 0.0
+
