@@ -10,10 +10,18 @@ so ÿ = J_y q̈ + J̇_y q̇ = ν is linear in u_r, solved for u_r given the
 prosthesis torque u_s the human feels. ν = −K_p y − K_d ẏ. The human
 controller reads the full state: it stands for the human, whom the
 prosthesis knows nothing about.
+
+Its timing is a modelled choice (``HumanControlConfig``): continuous
+(``rate_hz`` 0, the paper's simulation, where the law acts continuously)
+or held at ``rate_hz``, and optionally with a neuromuscular delay
+``delay_s`` on what it sees (x, u_s, domain): the law at t acts on the
+sample of t − delay_s (a whole number of its periods; reflex models use
+about 5-20 ms one-way, e.g. Geyer & Herr 2010, Thatte & Geyer 2016).
 """
 
-
+import collections
 import dataclasses as dc
+import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -34,11 +42,33 @@ class HumanControlConfig:
     #: Update rate (Hz) of the human's torque, held between updates; 0 makes the
     #: controller continuous (recomputed at every integrator stage: exact, slower).
     rate_hz: float = 1000.0
+    #: Neuromuscular delay (s) on what the human sees; needs ``rate_hz`` > 0 (the
+    #: delay line samples at that rate) and is rounded to whole periods.
+    delay_s: float = 0.0
 
     def validate(self, path: str) -> None:
         from drake_prosthesis.common.errors import UserError
         if self.rate_hz < 0:
             raise UserError(f"{path}rate_hz must be >= 0 (0 = continuous)")
+        if not (self.delay_s >= 0 and math.isfinite(self.delay_s)):
+            raise UserError(f"{path}delay_s must be a finite number >= 0, got {self.delay_s}")
+        if self.delay_s > 0 and self.rate_hz == 0:
+            raise UserError(f"{path}delay_s needs rate_hz > 0 (the delay line samples at "
+                            "the human's rate)")
+
+    @property
+    def delay_samples(self) -> int:
+        """The delay in whole periods of ``rate_hz`` (0 when continuous)."""
+        return round(self.delay_s * self.rate_hz) if self.rate_hz > 0 else 0
+
+    def describe(self) -> str:
+        """One line for a summary: how the human's law is timed."""
+        if self.rate_hz == 0:
+            return "continuous"
+        text = f"held at {self.rate_hz:g} Hz"
+        if self.delay_s > 0:
+            text += f", {self.delay_samples / self.rate_hz * 1e3:g} ms delay"
+        return text
 
 
 class HumanController(LeafSystem):
@@ -62,10 +92,14 @@ class HumanController(LeafSystem):
         self.domain_port = self.DeclareVectorInputPort("domain", 1)
         n_r, n_out = len(self._r), len(self.gaits[0].outputs)
         if config.rate_hz > 0:
-            # Held: state [u_r | y], updated periodically.
+            # Held: state [u_r | y], updated periodically; the delay line of what
+            # the human has seen, (x, u_s, domain), oldest first.
             self._held = self.DeclareDiscreteState(n_r + n_out)
-            self.DeclarePeriodicDiscreteUpdateEvent(1.0 / config.rate_hz, 0.0, self._update)
-            self.DeclareInitializationDiscreteUpdateEvent(self._update)
+            self._seen = self.DeclareAbstractState(AbstractValue.Make(
+                collections.deque(maxlen=config.delay_samples + 1)))
+            self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / config.rate_hz, 0.0,
+                                                        self._update)
+            self.DeclareInitializationUnrestrictedUpdateEvent(self._update)
             def law(c):
                 return np.split(c.get_discrete_state(0).get_value(), [n_r])
             prerequisites = {self.xd_ticket()}
@@ -104,5 +138,19 @@ class HumanController(LeafSystem):
         domain = int(round(self.domain_port.Eval(context)[0]))
         return self.torque(x[:nq], x[nq:], self.u_s_port.Eval(context), domain)
 
-    def _update(self, context, discrete_state) -> None:
-        discrete_state.get_mutable_vector(0).SetFromVector(np.concatenate(self._law(context)))
+    def _update(self, context, state) -> None:
+        """The law on the sample seen ``delay_samples`` periods ago (this one without
+        a delay; the oldest there is while the line fills). The initialization
+        event and the first periodic one share t = 0: one sample."""
+        nq, t = self.model.nq, context.get_time()
+        x = self.x_port.Eval(context)
+        sample = (t, x[:nq].copy(), x[nq:].copy(), self.u_s_port.Eval(context).copy(),
+                  int(round(self.domain_port.Eval(context)[0])))
+        seen = collections.deque(context.get_abstract_state(int(self._seen)).get_value(),
+                                 maxlen=self.config.delay_samples + 1)
+        if seen and seen[-1][0] == t:
+            seen.pop()
+        seen.append(sample)
+        u_r, y = self.torque(*seen[0][1:])
+        state.get_mutable_discrete_state(0).SetFromVector(np.concatenate([u_r, y]))
+        state.get_mutable_abstract_state(int(self._seen)).set_value(seen)

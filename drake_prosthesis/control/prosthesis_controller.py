@@ -2,7 +2,9 @@
 
 In prosthesis stance (ps) it runs the configured stance law — the
 model-independent ``pd`` baseline or one of the ID-CLF-QP variants of eq.
-8-9 (``id-clf-qp``, ``id-clf-qp-ff``, ``id-clf-qp-fest``) — and in swing
+8-9 (``id-clf-qp``, ``id-clf-qp-ff``, ``id-clf-qp-fest``, and beyond the paper
+``id-clf-qp-fest-ri``: +F_est on a subsystem model with the human's inertia
+reflected at the socket, ``reflected_inertia``) — and in swing
 (pns) the swing law (feedback linearization of the knee, or PD). Its
 outputs are held between ticks (a zero-order hold).
 
@@ -37,6 +39,7 @@ from drake_prosthesis.control.joint_laws import (
     swing_feedback_linearization,
     swing_outputs,
 )
+from drake_prosthesis.control.reflected_inertia import ReflectedInertiaConfig
 from drake_prosthesis.control.res_clf import RESCLF
 from drake_prosthesis.gait.gait_file import Gait
 from drake_prosthesis.gait.outputs import output_terms
@@ -44,7 +47,10 @@ from drake_prosthesis.hardware.faults import FaultConfig, InjectedSoftwareFault
 from drake_prosthesis.plant.hybrid_plant import PS
 from drake_prosthesis.plant.subsystem import ProsthesisSubsystem
 
-STANCE_LAWS = ("pd", "id-clf-qp", "id-clf-qp-ff", "id-clf-qp-fest")
+STANCE_LAWS = ("pd", "id-clf-qp", "id-clf-qp-ff", "id-clf-qp-fest", "id-clf-qp-fest-ri")
+#: The interaction term each QP stance law uses.
+STANCE_FORCES = {"id-clf-qp": "none", "id-clf-qp-ff": "exact", "id-clf-qp-fest": "estimate",
+                 "id-clf-qp-fest-ri": "estimate"}
 SWING_LAWS = ("feedback-linearization", "pd")
 SWING_FORCES = ("exact", "estimate", "none")
 
@@ -64,11 +70,17 @@ def diagnostic(rows: np.ndarray, name: str) -> np.ndarray:
 @dc.dataclass
 class Command:
     """One tick's result: torque, the QP's J̄_hᵀλ̄_h (for the estimator; zero
-    without a QP) and the interaction term the law assumed (zero if none)."""
+    without a QP), the interaction term the law assumed (zero if none) and
+    that term as the physical socket force J̄_fᵀ F_f of eq. 4 (``socket``; the
+    same as ``force`` except for -fest-ri, whose QP assumes the residual of
+    its augmented model: there the estimator's net force on the prosthesis
+    minus this tick's J̄_hᵀ λ̄_h, so that J̄_hᵀ λ̄_h + socket is the estimate
+    the paper's Fig. 4b compares)."""
 
     u: np.ndarray
     JtL: np.ndarray
     force: np.ndarray
+    socket: np.ndarray | None = None
 
 
 @dc.dataclass
@@ -103,6 +115,8 @@ class ProsthesisControlConfig:
     #: On a measurement that is not finite, hold the last torque this long
     #: (s), then command zero torque until the measurement recovers.
     fault_hold_s: float = 0.02
+    #: The human's inertia reflected at the socket (``id-clf-qp-fest-ri`` only).
+    reflected_inertia: ReflectedInertiaConfig = dc.field(default_factory=ReflectedInertiaConfig)
 
     def validate(self, path: str) -> None:
         for name, valid in (("stance", STANCE_LAWS), ("swing", SWING_LAWS),
@@ -130,13 +144,18 @@ class ProsthesisController(LeafSystem):
     """Stance and swing laws of the prosthesis, updated every ``period_s``.
 
     Inputs: ``x_bar`` (q̄, q̄̇), ``domain``, ``swing_phase`` (τ, τ̇ in pns),
-    ``F_hat`` (𝓕^avg), ``F_f`` (exact, used by ``id-clf-qp-ff`` only).
+    ``F_hat`` (𝓕^avg), ``net_force`` (the estimator's D̄ q̈̄^est + H̄ − B̄ u_s on
+    the prosthesis's own model; read by -fest-ri for its reports only),
+    ``F_f`` (exact, used by ``id-clf-qp-ff`` only).
     Outputs (held): ``u_s``, ``Jh_T_lambda`` (J̄_hᵀ λ̄_h of the last QP, for the
-    estimator) and ``diagnostics`` (a ``Diagnostics`` vector).
+    estimator), ``F_used``, ``F_socket`` and ``diagnostics`` (a ``Diagnostics``
+    vector). ``stance_subsystem`` (default ``subsystem``) is the stance QP's
+    model: the reflected-inertia model for -fest-ri.
     """
 
     def __init__(self, subsystem: ProsthesisSubsystem, gait: Gait, u_max: np.ndarray,
-                 config: ProsthesisControlConfig, faults: FaultConfig | None = None):
+                 config: ProsthesisControlConfig, faults: FaultConfig | None = None,
+                 stance_subsystem: ProsthesisSubsystem | None = None):
         super().__init__()
         self.sub, self.model, self.config = subsystem, subsystem.model, config
         self.faults = faults or FaultConfig()
@@ -149,7 +168,7 @@ class ProsthesisController(LeafSystem):
         q_diag = np.array(config.clf_q_diag, float)
         self.clf = RESCLF(len(self.joints), config.epsilon,
                           np.diag(np.repeat(q_diag, len(self.joints))))
-        self.qp = IDCLFQP(subsystem, self.clf, self.u_max,
+        self.qp = IDCLFQP(stance_subsystem or subsystem, self.clf, self.u_max,
                           QPWeights(config.qp_sigma, config.qp_rho, config.qp_max_iter))
         nq, nv, nu = self.model.nq, self.model.nv, self.model.B.shape[1]
         self.nq, self.nv, self.nu = nq, nv, nu
@@ -157,14 +176,17 @@ class ProsthesisController(LeafSystem):
         self.domain_port = self.DeclareVectorInputPort("domain", 1)
         self.phase_port = self.DeclareVectorInputPort("swing_phase", 2)
         self.F_hat_port = self.DeclareVectorInputPort("F_hat", nv)
+        self.net_force_port = self.DeclareVectorInputPort("net_force", nv)
         self.F_f_port = self.DeclareVectorInputPort("F_f", 3)
         self._n_diag = len(Diagnostics._fields)
-        # Discrete state: [u_s | J̄_hᵀλ̄_h | F used | diagnostics | consecutive
-        # ticks with a non-finite measurement | previous domain].
+        # Discrete state: [u_s | J̄_hᵀλ̄_h | F used | F as socket force |
+        # diagnostics | consecutive ticks with a non-finite measurement |
+        # previous domain].
         self._slices = {"u": slice(0, nu), "JtL": slice(nu, nu + nv),
                         "F": slice(nu + nv, nu + 2 * nv),
-                        "diag": slice(nu + 2 * nv, nu + 2 * nv + self._n_diag)}
-        size = nu + 2 * nv + self._n_diag + 2
+                        "Fs": slice(nu + 2 * nv, nu + 3 * nv),
+                        "diag": slice(nu + 3 * nv, nu + 3 * nv + self._n_diag)}
+        size = nu + 3 * nv + self._n_diag + 2
         initial = np.zeros(size)
         initial[-1] = -1.0
         self._state = self.DeclareDiscreteState(initial)
@@ -172,6 +194,7 @@ class ProsthesisController(LeafSystem):
         self.DeclareVectorOutputPort("u_s", nu, self._out("u"), {self.xd_ticket()})
         self.DeclareVectorOutputPort("Jh_T_lambda", nv, self._out("JtL"), {self.xd_ticket()})
         self.DeclareVectorOutputPort("F_used", nv, self._out("F"), {self.xd_ticket()})
+        self.DeclareVectorOutputPort("F_socket", nv, self._out("Fs"), {self.xd_ticket()})
         self.DeclareVectorOutputPort("diagnostics", self._n_diag, self._out("diag"),
                                      {self.xd_ticket()})
 
@@ -213,7 +236,8 @@ class ProsthesisController(LeafSystem):
             u, d.fallback = np.zeros(self.nu), 1.0
         u = np.clip(u, -self.u_max, self.u_max)
         d.u = u[0]
-        return np.concatenate([u, cmd.JtL, cmd.force, d[:], [0.0, domain]])
+        socket = cmd.force if cmd.socket is None else cmd.socket
+        return np.concatenate([u, cmd.JtL, cmd.force, socket, d[:], [0.0, domain]])
 
     def _invalid_measurement(self, xd: np.ndarray, domain: int) -> np.ndarray:
         """A NaN reading: hold the last torque for ``fault_hold_s``, then zero torque.
@@ -228,8 +252,8 @@ class ProsthesisController(LeafSystem):
         d.tau = d.y = d.y_dot = d.y_desired = np.nan  # not measured this tick
         d.domain, d.sensor_invalid, d.u, d.u_raw = domain, 1.0, u[0], u[0]
         d.torque_held, d.torque_zeroed = float(hold), float(not hold)
-        return np.concatenate([u, xd[self._slices["JtL"]], xd[self._slices["F"]], d[:],
-                               [count, xd[-1]]])
+        return np.concatenate([u, xd[self._slices["JtL"]], xd[self._slices["F"]],
+                               xd[self._slices["Fs"]], d[:], [count, xd[-1]]])
 
     def _missed_tick(self, xd: np.ndarray) -> np.ndarray:
         """The controller did not run: every output holds; only the flags change."""
@@ -248,9 +272,10 @@ class ProsthesisController(LeafSystem):
             return self.F_hat_port.Eval(context)
         return np.zeros(self.nv)
 
-    def _command(self, u: np.ndarray, JtL=None, force=None) -> Command:
+    def _command(self, u: np.ndarray, JtL=None, force=None, socket=None) -> Command:
         zero = np.zeros(self.nv)
-        return Command(u, zero if JtL is None else JtL, zero if force is None else force)
+        return Command(u, zero if JtL is None else JtL, zero if force is None else force,
+                       socket)
 
     def _pd_stance(self, q, v, d) -> np.ndarray:
         g = self.gait_ps
@@ -263,7 +288,7 @@ class ProsthesisController(LeafSystem):
         law = self.config.stance
         if law == "pd":
             return self._command(self._pd_stance(q, v, d))
-        which = {"id-clf-qp": "none", "id-clf-qp-ff": "exact", "id-clf-qp-fest": "estimate"}[law]
+        which = STANCE_FORCES[law]
         if which == "estimate" and first_tick:
             # The estimator's history ends at the impact: nothing to estimate from yet.
             d.fallback = 1.0
@@ -271,15 +296,18 @@ class ProsthesisController(LeafSystem):
         d.estimate_available = 1.0
         force = self._force(context, q, v, which)
         r = self.qp.solve(q, v, self.gait_ps, force)
+        socket = None
+        if law == "id-clf-qp-fest-ri":  # the physical socket force, as Fig. 4b compares it
+            socket = self.net_force_port.Eval(context) - (r.J_h.T @ r.lam if r.success else 0)
         out = r.outputs
         d.tau, d.y, d.y_dot, d.y_desired = out.tau, out.y[0], out.y_dot[0], out.y_desired[0]
         d.V, d.Vdot, d.bound, d.delta = r.V, r.Vdot, r.bound, r.delta
         d.qp_status, d.qp_solve_us = r.status, r.solve_time_s * 1e6
         if not r.success:
             d.qp_failed, d.fallback = 1.0, 1.0
-            return self._command(self._pd_stance(q, v, d), force=force)
+            return self._command(self._pd_stance(q, v, d), force=force, socket=socket)
         d.qp_solved = 1.0
-        return self._command(r.u, r.J_h.T @ r.lam, force)
+        return self._command(r.u, r.J_h.T @ r.lam, force, socket)
 
     def _swing(self, context, q, v, d) -> Command:
         tau, tau_dot = self.phase_port.Eval(context)

@@ -10,6 +10,15 @@ u_{s,k−1} and constraint wrench λ̄_{h,k−1}:
 
 𝓕 is the interaction force projected into the subsystem's joint space,
 J̄_fᵀ F_f, plus whatever the model misses (the residual dynamics).
+
+With a ``socket_model`` (beyond the paper: ``id-clf-qp-fest-ri``, whose model
+includes the human's reflected inertia) the estimator computes eq. 11 on
+both models from the same samples: ``F_hat`` on the QP's model (the
+residual the QP assumes) and ``net_force`` on the prosthesis's own model of
+eq. 4: D̄ q̈̄^est + H̄ − B̄ u_s, the physical J̄_hᵀ λ_h + J̄_fᵀ F_f on the
+prosthesis that the paper's Fig. 4b compares (the QP's λ̄_h cancels: the
+augmented QP's ground reaction carries the human's weight). The augmented
+model describes stance only; in swing both use the socket model.
 """
 
 from __future__ import annotations
@@ -18,8 +27,9 @@ import collections
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
+from drake_prosthesis.plant.hybrid_plant import PS
 from drake_prosthesis.plant.planar_model import PlanarModel
 
 
@@ -50,18 +60,21 @@ class ForceEstimator(LeafSystem):
     ``Jh_T_lambda`` (J̄_hᵀ λ̄_h) of the controller's last tick, ``domain``.
     Output: ``F_hat`` = 𝓕^avg, the average of the last N residuals, including
     the one this tick's sample completes: the controller's update at tick k
-    reads 𝓕^avg_{k−1}, as in eq. 9. A domain switch (an impact between
+    reads 𝓕^avg_{k−1}, as in eq. 9. ``net_force``: the average of D̄ q̈̄^est + H̄ −
+    B̄ u_s on ``socket_model`` (on ``model`` when there is none). A domain switch (an impact between
     ticks) clears the history: a velocity difference across an impact is not
     an acceleration. A measurement that is not finite (a sensor fault) is
     skipped: the history holds, and the next good sample is differenced
     against the last good one, over the time between them.
     """
 
-    def __init__(self, model: PlanarModel, period_s: float, n_average: int):
+    def __init__(self, model: PlanarModel, period_s: float, n_average: int,
+                 socket_model: PlanarModel | None = None):
         super().__init__()
         if n_average < 1:
             raise ValueError("n_average must be >= 1")
         self.model, self.period, self.n = model, period_s, n_average
+        self.socket_model = socket_model
         nq, nv, nu = model.nq, model.nv, model.B.shape[1]
         self.nq, self.nv = nq, nv
         self.x_port = self.DeclareVectorInputPort("x_bar", nq + nv)
@@ -75,13 +88,17 @@ class ForceEstimator(LeafSystem):
                 allocate=lambda: AbstractValue.Make(None),
                 calc=lambda context, value: value.set_value(self._newest(context))))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, 0.0, self._update)
-        self.DeclareVectorOutputPort("F_hat", nv, self._output)
+        self.DeclareVectorOutputPort("F_hat", nv, lambda c, o: o.SetFromVector(
+            self._average(c)[:nv]))
+        self.DeclareVectorOutputPort("net_force", nv, lambda c, o: o.SetFromVector(
+            self._average(c)[-nv:]))
 
     def _history_of(self, context) -> _History:
         return context.get_abstract_state(int(self._history)).get_value()
 
     def _newest(self, context) -> np.ndarray | None:
-        """𝓕_{k−1} from this tick's sample and the stored one (None if unavailable)."""
+        """𝓕_{k−1} from this tick's sample and the stored one, and the net force
+        D̄ q̈̄^est + H̄ − B̄ u_s on the socket model, stacked (None if unavailable)."""
         history = self._history_of(context)
         x = self.x_port.Eval(context)
         domain = self.domain_port.Eval(context)[0]
@@ -90,15 +107,22 @@ class ForceEstimator(LeafSystem):
         dt = context.get_time() - history.t
         if dt <= 0.0:
             return None
-        return residual_dynamics(self.model, history.q, history.v, x[self.nq:], dt,
-                                 self.u_port.Eval(context), self.JtL_port.Eval(context))
+        args = (history.q, history.v, x[self.nq:], dt, self.u_port.Eval(context),
+                self.JtL_port.Eval(context))
+        socket_model = self.socket_model or self.model
+        socket = residual_dynamics(socket_model, *args)
+        own = residual_dynamics(self.model, *args) if domain == PS else socket
+        return np.concatenate([own, socket + args[-1]])
 
-    def _output(self, context, output: BasicVector) -> None:
+    def _average(self, context) -> np.ndarray:
+        """𝓕^avg of eq. 12 and the average net force, stacked."""
         residuals = list(self._history_of(context).residuals)
         newest = self._newest_cache.Eval(context)
         if newest is not None:
             residuals = (residuals + [newest])[-self.n:]
-        output.SetFromVector(np.mean(residuals, axis=0) if residuals else np.zeros(self.nv))
+        if not residuals:
+            return np.zeros(2 * self.nv)
+        return np.mean(residuals, axis=0)
 
     def _update(self, context, state) -> None:
         x = self.x_port.Eval(context)

@@ -30,6 +30,7 @@ from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 from drake_prosthesis.control.human_controller import HumanController
 from drake_prosthesis.control.interaction_force_oracle import InteractionForceOracle
 from drake_prosthesis.control.prosthesis_controller import ProsthesisController
+from drake_prosthesis.control.reflected_inertia import ReflectedHumanModel
 from drake_prosthesis.estimation.force_estimator import ForceEstimator
 from drake_prosthesis.gait.gait_file import DEFAULT_GAIT_FILE, Gait, load_gait
 from drake_prosthesis.hardware.hardware_sensors import HardwareSensors
@@ -49,7 +50,7 @@ LOGGED_PORTS = ("x", "domain", "steps", "F_f", "lambda_g", "constraint_residual"
 #: Controller-side signals, logged at the controller's rate (system, port).
 TICK_PORTS = (("prosthesis_controller", "diagnostics"), ("prosthesis_controller", "u_s"),
               ("prosthesis_controller", "Jh_T_lambda"), ("prosthesis_controller", "F_used"),
-              ("force_truth", "joint_space_force"))
+              ("prosthesis_controller", "F_socket"), ("force_truth", "joint_space_force"))
 GROUND_RGBA = np.array([0.55, 0.6, 0.55, 1.0])
 
 
@@ -118,6 +119,15 @@ def add_controllers(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: 
         return PlanarModel(sub_urdf)
 
     pc = config.prosthesis
+    reflected = pc.stance == "id-clf-qp-fest-ri"
+
+    def stance_model() -> PlanarModel:  # -fest-ri: the human's inertia at the socket
+        if not reflected:
+            return sub_model()
+        nominal_full = PlanarModel(model_path(params, "human_prosthesis", config.model_config))
+        return ReflectedHumanModel(sub_urdf, nominal_full, gait.domain("ps"),
+                                   pc.reflected_inertia)
+
     ideal = IdealSensors(full_model(), sub_model(), gait)
     if config.sensors == "hardware":
         sensors = builder.AddNamedSystem("sensors", HardwareSensors(
@@ -129,14 +139,15 @@ def add_controllers(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: 
     else:
         sensors = truth_sensors = builder.AddNamedSystem("sensors", ideal)
         motor = None
-    estimator = builder.AddNamedSystem(
-        "force_estimator", ForceEstimator(sub_model(), pc.period_s, pc.estimator_n))
+    estimator = builder.AddNamedSystem("force_estimator", ForceEstimator(
+        stance_model(), pc.period_s, pc.estimator_n, sub_model() if reflected else None))
     controller_model = sub_model()
     args = (ProsthesisSubsystem(controller_model), gait,
             prosthesis_torque_limits(params, controller_model), pc)
     controller = builder.AddNamedSystem("prosthesis_controller", (
         prosthesis_controller_factory(*args) if prosthesis_controller_factory
-        else ProsthesisController(*args, faults=config.faults)))
+        else ProsthesisController(*args, faults=config.faults,
+                                  stance_subsystem=ProsthesisSubsystem(stance_model()))))
     human = builder.AddNamedSystem("human_controller",
                                    HumanController(plant, gait, config.human))
     truth = builder.AddNamedSystem("force_truth", ForceTruth(sub_model()))
@@ -151,6 +162,8 @@ def add_controllers(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: 
         connect(truth_sensors.GetOutputPort(port), truth.GetInputPort(port))
     connect(sensors.GetOutputPort("swing_phase"), controller.GetInputPort("swing_phase"))
     connect(estimator.GetOutputPort("F_hat"), controller.GetInputPort("F_hat"))
+    if controller.HasInputPort("net_force"):
+        connect(estimator.GetOutputPort("net_force"), controller.GetInputPort("net_force"))
     connect(controller.GetOutputPort("u_s"), estimator.GetInputPort("u_s"))
     connect(controller.GetOutputPort("Jh_T_lambda"), estimator.GetInputPort("Jh_T_lambda"))
     # ID-CLF-QP+F_f: F_f of eq. 3 under the full-order feedback-linearizing torque.
@@ -224,6 +237,8 @@ def build_diagram(config: ScenarioConfig, meshcat: Meshcat | None = None,
                                              config.log_period_s)
         loggers["human_y"].set_name("log_human_y")
         for system, port in TICK_PORTS:
+            if not builder.GetSubsystemByName(system).HasOutputPort(port):
+                continue
             key = f"{system}.{port}" if system != "prosthesis_controller" else port
             loggers[key] = LogVectorOutput(builder.GetSubsystemByName(system).GetOutputPort(
                 port), builder, config.prosthesis.period_s)

@@ -136,7 +136,8 @@ def controller_metrics(logs: dict[str, np.ndarray], steps: int, u_max: np.ndarra
         **stance_recovery(diag[measured]),
         **fault_metrics(diag, logs["t_ticks"], u_s, period_s),
     }
-    estimated = logs["Jh_T_lambda"] + logs["F_used"]
+    # The physical socket force (Fig. 4b): for -fest-ri not the residual its QP used.
+    estimated = logs["Jh_T_lambda"] + logs.get("F_socket", logs["F_used"])
     true = logs["force_truth.joint_space_force"]
     used = stance & (_field(diag, "estimate_available") > 0)
     if used.any():

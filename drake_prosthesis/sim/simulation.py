@@ -184,6 +184,7 @@ def summarize(config: ScenarioConfig, plant: HumanProsthesisPlant, plant_context
     return {
         "scenario": config.name,
         "controller": config.controller,
+        "human_timing": config.human.describe() if config.controller != "zero-torque" else None,
         "steps_completed": int(h.steps),
         "fell": bool(h.fell),
         "fall_time_s": float(h.t_fall) if h.fell else None,

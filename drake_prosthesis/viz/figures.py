@@ -71,7 +71,7 @@ def fig4b_force_estimate(result, out_dir: Path) -> list[Path]:
     if seg is not None:
         t = logs["t_ticks"][seg] if "t_ticks" in logs else np.arange(seg.stop - seg.start)
         true = logs["force_truth.joint_space_force"][seg]
-        est = logs["Jh_T_lambda"][seg] + logs["F_used"][seg]
+        est = logs["Jh_T_lambda"][seg] + logs.get("F_socket", logs["F_used"])[seg]
         for i, ax in enumerate(axes):
             ax.plot(t, true[:, i], "k", label="true (full model)")
             ax.plot(t, est[:, i], "--", color="tab:blue", label="estimated")

@@ -1,0 +1,167 @@
+"""Rate stability of the estimated-force QP, predicted before it runs.
+
+Eq. 9 holds 𝓕 fixed over a tick and eq. 11 measures it from the last tick.
+In the knee's scalar picture the QP commands u_k = u_des − 𝓕̂_k / (per unit
+of its own authority a_m = ∂ÿ_knee/∂u_s of its subsystem model), and the
+residual of tick j is r_j = ẍ̃_j / a_m − u_j, where ẍ̃_j is the knee output
+acceleration the estimator sees. In the closed loop that acceleration is
+affine in the torques of the current and earlier ticks,
+
+    ẍ_k = Σ_j b_j u_{k−j} + (state terms),   b_0 = a_held + (a_react − a_held) w_0,
+                                               b_j = (a_react − a_held) w_j,
+
+with a_held the authority with the human's torque held, a_react with the
+human reacting (continuously: the paper's feedback-linearizing human) and
+w_j the fraction of tick k during which the human's torque responds to
+u_{k−j} (its sample-and-hold and its neuromuscular delay). The sensors
+smooth ẍ over ticks (ideal: tick k−1; encoder differences: half of ticks
+k−1 and k−2), and eq. 12 averages N residuals. The torque error e_k = u_k −
+u* then obeys the linear recursion
+
+    e_k = Σ_m g_m e_{k−m},   g_m = (1/N) [m ≤ N] − (1/(N a_m)) Σ_{i+l+j=m} κ_l b_j,
+
+the fixed-point iteration of time-delay-estimation control; its
+contraction factor is the spectral radius of the companion matrix. With
+one lag term only (continuous human, ideal sensors, N = 1) it is |1 − a_react
+/ a_m|. ``contraction_factor`` computes it; ``authority_samples`` measures
+a_m, a_held and a_react along a stance of the walk; ``predict`` turns the
+factor into walk / fall: the iteration's time constant −T / ln r must be
+shorter than the RES-CLF's own, ε (its error decays like e^(−t/ε)).
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import math
+
+import numpy as np
+
+from drake_prosthesis.control.human_controller import HumanController
+from drake_prosthesis.gait.gait_file import DomainGait
+from drake_prosthesis.gait.outputs import output_terms
+from drake_prosthesis.plant.constraints import stack
+from drake_prosthesis.plant.dynamics import solve_constrained
+from drake_prosthesis.plant.hybrid_plant import PS, HumanProsthesisPlant
+from drake_prosthesis.plant.planar_model import PlanarModel
+from drake_prosthesis.plant.subsystem import ProsthesisSubsystem, subsystem_state_from_full
+
+#: The acceleration kernel κ of each velocity source over ticks k−1, k−2, …
+SENSOR_KERNELS = {"ideal": (1.0,), "difference": (0.5, 0.5)}
+
+
+@dc.dataclass
+class AuthoritySample:
+    """∂ÿ_knee/∂u_s (1/(kg m²)) at one stance state: the closed loop with the human
+    reacting and with its torque held, and each subsystem model's."""
+
+    tau: float
+    react: float
+    held: float
+    model: dict[str, float]
+
+
+def knee_output_accel(sub: PlanarModel, gait: DomainGait, q: np.ndarray, v: np.ndarray,
+                      vdot: np.ndarray) -> float:
+    """ÿ_knee = J_y q̈̄ + J̇_y q̄̇ at a subsystem state."""
+    o = output_terms(sub, q, v, gait.outputs, gait.curves, gait.stance_foot, gait.theta_plus,
+                     gait.theta_minus)
+    return float((o.J @ vdot + o.Jdot_v)[0])
+
+
+def closed_loop_authority(plant: HumanProsthesisPlant, human: HumanController,
+                          sub: PlanarModel, gait: DomainGait, q: np.ndarray, v: np.ndarray
+                          ) -> tuple[float, float]:
+    """(a_react, a_held) of the full model at (q, v) in ps (both exact: q̈ is affine
+    in the torques, and the human's law is affine in u_s)."""
+    anchor = plant.model.point_position(plant.feet[PS])
+    constraints = plant.constraints(PS, anchor)
+    nu = len(plant.prosthesis_actuators)
+
+    def accel(u_s: np.ndarray, u_r: np.ndarray) -> float:
+        sol = solve_constrained(plant.model, constraints, q, v, plant.torque_vector(u_r, u_s))
+        s = subsystem_state_from_full(plant.model, sub, q, v, sol.vdot)
+        return knee_output_accel(sub, gait, s.q, s.v, s.vdot)
+
+    u0, u1 = np.zeros(nu), np.eye(nu)[0]
+    ur0, ur1 = (human.torque(q, v, u, PS)[0] for u in (u0, u1))
+    a0 = accel(u0, ur0)
+    return accel(u1, ur1) - a0, accel(u1, ur0) - a0
+
+
+def model_authority(sub: ProsthesisSubsystem, gait: DomainGait, q: np.ndarray,
+                    v: np.ndarray) -> float:
+    """a_m: ∂ÿ_knee/∂u_s of the QP's model (eq. 4-5, 𝓕 held) at a subsystem state."""
+    m = sub.model
+    m.set_state(q, v)
+    c = stack(m, sub.stance_constraints(), q, v)
+    k = c.J.shape[0]
+    kkt = np.block([[m.mass_matrix(), -c.J.T], [c.J, np.zeros((k, k))]])
+    rhs = np.concatenate([m.B[:, 0], np.zeros(k)])
+    qdd = np.linalg.solve(kkt, rhs)[:m.nv]
+    o = output_terms(m, q, v, gait.outputs, gait.curves, gait.stance_foot, gait.theta_plus,
+                     gait.theta_minus)
+    return float(o.J[0] @ qdd)
+
+
+def human_lag_weights(period_s: float, human_rate_hz: float, delay_s: float,
+                      samples: int = 400) -> np.ndarray:
+    """w_j: the fraction of a controller tick [t_k, t_k + T) during which the human's
+    torque responds to u_{k−j}.
+
+    The human sees u_s at s(t) = t − delay, snapped down to its own update
+    grid when held (``human_rate_hz`` > 0). A human update at a controller
+    tick's instant reads the torque before that tick's update (Drake's
+    simultaneous discrete updates), hence the small offset below the tick.
+    """
+    t = (np.arange(samples) + 0.5) / samples * period_s
+    seen = t - delay_s
+    if human_rate_hz > 0:
+        h = 1.0 / human_rate_hz
+        seen = np.floor(seen / h + 1e-9) * h - 1e-12
+    lag = -np.floor(seen / period_s).astype(int)
+    w = np.bincount(lag, minlength=lag.max() + 1).astype(float)
+    return w / samples
+
+
+def recursion_coefficients(a_model: float, a_react: float, a_held: float,
+                           lag_weights: np.ndarray, sensor_kernel: tuple[float, ...],
+                           n_average: int) -> np.ndarray:
+    """g_1, g_2, …: e_k = Σ_m g_m e_{k−m} (module docstring)."""
+    b = (a_react - a_held) * np.asarray(lag_weights, float)
+    b[0] += a_held
+    kappa = np.asarray(sensor_kernel, float)
+    smoothed = np.convolve(kappa, b)               # Σ_{l+j=n} κ_l b_j
+    size = n_average + len(smoothed)
+    g = np.zeros(size + 1)
+    for i in range(1, n_average + 1):
+        g[i] += 1.0 / n_average
+        g[i:i + len(smoothed)] -= smoothed / (n_average * a_model)
+    return g[1:]
+
+
+def contraction_factor(a_model: float, a_react: float, a_held: float,
+                       lag_weights: np.ndarray, sensor_kernel: tuple[float, ...] = (1.0,),
+                       n_average: int = 1) -> float:
+    """Spectral radius of the tick-to-tick torque-error recursion."""
+    g = np.trim_zeros(recursion_coefficients(a_model, a_react, a_held, lag_weights,
+                                             sensor_kernel, n_average), "b")
+    if len(g) == 0:
+        return 0.0
+    companion = np.zeros((len(g), len(g)))
+    companion[0] = g
+    companion[1:, :-1] = np.eye(len(g) - 1)
+    return float(np.max(np.abs(np.linalg.eigvals(companion))))
+
+
+def time_constant(factor: float, period_s: float) -> float:
+    """−T / ln r: the error's e-folding time (∞ when r ≥ 1, 0 when r = 0)."""
+    if factor >= 1.0:
+        return math.inf
+    if factor <= 0.0:
+        return 0.0
+    return -period_s / math.log(factor)
+
+
+def predict(factor: float, period_s: float, epsilon: float) -> bool:
+    """Walks when the torque iteration converges faster than the RES-CLF (time constant ε)."""
+    return time_constant(factor, period_s) < epsilon
