@@ -44,6 +44,8 @@ class QPWeights:
     sigma: float = 1e-7
     rho: float = 1e4
     max_iter: int = 20000
+    #: Start OSQP from the last tick's solution (None: from its default).
+    warm_start: bool = False
 
 
 @dc.dataclass
@@ -141,6 +143,7 @@ class IDCLFQP:
         self._Aeq[:, nv:nv + nu] = -self.model.B
         self._Aclf = np.zeros((1, n))
         self._Aclf[0, -1] = -1.0
+        self._last_x: np.ndarray | None = None
 
     def assemble(self, q: np.ndarray, v: np.ndarray, gait: DomainGait, force: np.ndarray
                  ) -> QPMatrices:
@@ -198,10 +201,13 @@ class IDCLFQP:
         ``prog``'s whole decision vector in creation order (read with ``get_x_val``)."""
         nv, nu, nh = self.sizes
         t0 = time.perf_counter()
-        result = self.solver.Solve(prog, None, self.options)
+        guess = self._last_x if self.weights.warm_start else None
+        result = self.solver.Solve(prog, guess, self.options)
         solve_time = time.perf_counter() - t0
         status = int(result.get_solver_details().status_val)
         x = result.get_x_val()  # Υ is the program's whole decision vector, in order
+        if self.weights.warm_start:
+            self._last_x = x.copy() if status == OSQP_SOLVED and np.all(np.isfinite(x)) else None
         qdd, u = x[:nv], x[nv:nv + nu]
         lam, delta = x[nv + nu:nv + nu + nh], float(x[-1])
         out = mats.outputs

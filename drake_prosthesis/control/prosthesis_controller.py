@@ -100,6 +100,8 @@ class ProsthesisControlConfig:
     qp_rho: float = 1e4
     #: OSQP's iteration cap; a solve that hits it is a failed tick (PD fallback).
     qp_max_iter: int = 20000
+    #: Start each tick's OSQP solve from the last tick's solution.
+    qp_warm_start: bool = False
     #: PD gains on the knee (Nm/rad, Nm s/rad): the stance baseline and fallback.
     #: Stiff enough to carry body weight on a bent knee (softer gains buckle it).
     pd_kp: float = 3000.0
@@ -169,7 +171,8 @@ class ProsthesisController(LeafSystem):
         self.clf = RESCLF(len(self.joints), config.epsilon,
                           np.diag(np.repeat(q_diag, len(self.joints))))
         self.qp = IDCLFQP(stance_subsystem or subsystem, self.clf, self.u_max,
-                          QPWeights(config.qp_sigma, config.qp_rho, config.qp_max_iter))
+                          QPWeights(config.qp_sigma, config.qp_rho, config.qp_max_iter,
+                                    config.qp_warm_start))
         nq, nv, nu = self.model.nq, self.model.nv, self.model.B.shape[1]
         self.nq, self.nv, self.nu = nq, nv, nu
         self.x_port = self.DeclareVectorInputPort("x_bar", nq + nv)
@@ -177,6 +180,7 @@ class ProsthesisController(LeafSystem):
         self.phase_port = self.DeclareVectorInputPort("swing_phase", 2)
         self.F_hat_port = self.DeclareVectorInputPort("F_hat", nv)
         self.net_force_port = self.DeclareVectorInputPort("net_force", nv)
+        self.count_port = self.DeclareVectorInputPort("estimate_count", 1)
         self.F_f_port = self.DeclareVectorInputPort("F_f", 3)
         self._n_diag = len(Diagnostics._fields)
         # Discrete state: [u_s | J̄_hᵀλ̄_h | F used | F as socket force |
@@ -289,12 +293,14 @@ class ProsthesisController(LeafSystem):
         if law == "pd":
             return self._command(self._pd_stance(q, v, d))
         which = STANCE_FORCES[law]
-        if which == "estimate" and first_tick:
+        no_estimate = which == "estimate" and (first_tick or self._no_estimate(context))
+        zero_prior = law == "id-clf-qp-fest-ri" and self.config.reflected_inertia.zero_prior
+        if no_estimate and not zero_prior:
             # The estimator's history ends at the impact: nothing to estimate from yet.
             d.fallback = 1.0
             return self._command(self._pd_stance(q, v, d))
-        d.estimate_available = 1.0
-        force = self._force(context, q, v, which)
+        d.estimate_available = float(not no_estimate)
+        force = np.zeros(self.nv) if no_estimate else self._force(context, q, v, which)
         r = self.qp.solve(q, v, self.gait_ps, force)
         socket = None
         if law == "id-clf-qp-fest-ri":  # the physical socket force, as Fig. 4b compares it
@@ -308,6 +314,11 @@ class ProsthesisController(LeafSystem):
             return self._command(self._pd_stance(q, v, d), force=force, socket=socket)
         d.qp_solved = 1.0
         return self._command(r.u, r.J_h.T @ r.lam, force, socket)
+
+    def _no_estimate(self, context) -> bool:
+        """The estimator holds no residual of this domain yet (an unconnected count
+        port: the estimator's own rule, first tick only)."""
+        return self.count_port.HasValue(context) and self.count_port.Eval(context)[0] < 1
 
     def _swing(self, context, q, v, d) -> Command:
         tau, tau_dot = self.phase_port.Eval(context)

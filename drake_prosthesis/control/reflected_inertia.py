@@ -71,6 +71,10 @@ class ReflectedInertiaConfig:
     scale: float = 1.0
     #: Phase of the fixed posture of the ``lumped`` form.
     lumped_phase: float = 0.5
+    #: With no residual yet (the ticks after an impact), solve the QP with 𝓕 = 0
+    #: instead of falling back to PD: the augmented model already carries the
+    #: human, so its residual is only what the model misses.
+    zero_prior: bool = False
 
     def validate(self, path: str) -> None:
         if self.form not in FORMS:

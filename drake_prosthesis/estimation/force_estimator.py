@@ -50,6 +50,8 @@ class _History:
         self.v = None
         self.t = None
         self.domain = None
+        #: Samples stored in the current domain (the stored one included).
+        self.in_domain = 0
         self.residuals: collections.deque = collections.deque(maxlen=n)
 
 
@@ -61,19 +63,24 @@ class ForceEstimator(LeafSystem):
     Output: ``F_hat`` = 𝓕^avg, the average of the last N residuals, including
     the one this tick's sample completes: the controller's update at tick k
     reads 𝓕^avg_{k−1}, as in eq. 9. ``net_force``: the average of D̄ q̈̄^est + H̄ −
-    B̄ u_s on ``socket_model`` (on ``model`` when there is none). A domain switch (an impact between
-    ticks) clears the history: a velocity difference across an impact is not
-    an acceleration. A measurement that is not finite (a sensor fault) is
+    B̄ u_s on ``socket_model`` (on ``model`` when there is none). ``count``: how
+    many residuals the average holds (0: no estimate yet). A domain switch (an
+    impact between ticks) clears the history: a velocity difference across an
+    impact is not an acceleration. With ``settle_samples`` = 1 (velocities that
+    are themselves differences of positions, as the hardware's encoders give:
+    the first velocity after an impact straddles it) the first sample of a
+    domain is not differenced either. A measurement that is not finite (a sensor fault) is
     skipped: the history holds, and the next good sample is differenced
     against the last good one, over the time between them.
     """
 
     def __init__(self, model: PlanarModel, period_s: float, n_average: int,
-                 socket_model: PlanarModel | None = None):
+                 socket_model: PlanarModel | None = None, settle_samples: int = 0):
         super().__init__()
         if n_average < 1:
             raise ValueError("n_average must be >= 1")
         self.model, self.period, self.n = model, period_s, n_average
+        self.settle = settle_samples
         self.socket_model = socket_model
         nq, nv, nu = model.nq, model.nv, model.B.shape[1]
         self.nq, self.nv = nq, nv
@@ -92,6 +99,8 @@ class ForceEstimator(LeafSystem):
             self._average(c)[:nv]))
         self.DeclareVectorOutputPort("net_force", nv, lambda c, o: o.SetFromVector(
             self._average(c)[-nv:]))
+        self.DeclareVectorOutputPort("count", 1, lambda c, o: o.SetFromVector(
+            [len(self._current_residuals(c))]))
 
     def _history_of(self, context) -> _History:
         return context.get_abstract_state(int(self._history)).get_value()
@@ -102,7 +111,8 @@ class ForceEstimator(LeafSystem):
         history = self._history_of(context)
         x = self.x_port.Eval(context)
         domain = self.domain_port.Eval(context)[0]
-        if history.v is None or domain != history.domain or not np.all(np.isfinite(x)):
+        if (history.v is None or domain != history.domain or not np.all(np.isfinite(x))
+                or history.in_domain <= self.settle):
             return None
         dt = context.get_time() - history.t
         if dt <= 0.0:
@@ -114,12 +124,19 @@ class ForceEstimator(LeafSystem):
         own = residual_dynamics(self.model, *args) if domain == PS else socket
         return np.concatenate([own, socket + args[-1]])
 
-    def _average(self, context) -> np.ndarray:
-        """𝓕^avg of eq. 12 and the average net force, stacked."""
-        residuals = list(self._history_of(context).residuals)
+    def _current_residuals(self, context) -> list[np.ndarray]:
+        """The last N residuals of the current domain, this tick's newest included."""
+        history = self._history_of(context)
+        same = history.domain == self.domain_port.Eval(context)[0]
+        residuals = list(history.residuals) if same else []
         newest = self._newest_cache.Eval(context)
         if newest is not None:
             residuals = (residuals + [newest])[-self.n:]
+        return residuals
+
+    def _average(self, context) -> np.ndarray:
+        """𝓕^avg of eq. 12 and the average net force, stacked."""
+        residuals = self._current_residuals(context)
         if not residuals:
             return np.zeros(2 * self.nv)
         return np.mean(residuals, axis=0)
@@ -134,8 +151,10 @@ class ForceEstimator(LeafSystem):
         domain = self.domain_port.Eval(context)[0]
         if old.domain == domain:
             new.residuals.extend(old.residuals)
+            new.in_domain = old.in_domain
         if newest is not None:
             new.residuals.append(newest)
         new.q, new.v = x[:self.nq].copy(), x[self.nq:].copy()
         new.t, new.domain = context.get_time(), domain
+        new.in_domain += 1
         state.get_mutable_abstract_state(int(self._history)).set_value(new)

@@ -37,13 +37,19 @@ import math
 import numpy as np
 
 from drake_prosthesis.control.human_controller import HumanController
+from drake_prosthesis.control.reflected_inertia import ReflectedHumanModel, ReflectedInertiaConfig
 from drake_prosthesis.gait.gait_file import DomainGait
 from drake_prosthesis.gait.outputs import output_terms
+from drake_prosthesis.models.generation import model_path
+from drake_prosthesis.models.params import load_model_params
 from drake_prosthesis.plant.constraints import stack
 from drake_prosthesis.plant.dynamics import solve_constrained
 from drake_prosthesis.plant.hybrid_plant import PS, HumanProsthesisPlant
 from drake_prosthesis.plant.planar_model import PlanarModel
 from drake_prosthesis.plant.subsystem import ProsthesisSubsystem, subsystem_state_from_full
+from drake_prosthesis.sim.diagram import build_diagram
+from drake_prosthesis.sim.scenarios import ScenarioConfig
+from drake_prosthesis.sim.simulation import simulate
 
 #: The acceleration kernel κ of each velocity source over ticks k−1, k−2, …
 SENSOR_KERNELS = {"ideal": (1.0,), "difference": (0.5, 0.5)}
@@ -165,3 +171,164 @@ def time_constant(factor: float, period_s: float) -> float:
 def predict(factor: float, period_s: float, epsilon: float) -> bool:
     """Walks when the torque iteration converges faster than the RES-CLF (time constant ε)."""
     return time_constant(factor, period_s) < epsilon
+
+
+@dc.dataclass
+class Timing:
+    """What sets the lag structure: controller period, the human's rate and delay,
+    the sensors' velocity kernel and eq. 12's N."""
+
+    period_s: float
+    human_rate_hz: float = 0.0
+    human_delay_s: float = 0.0
+    sensor_kernel: tuple[float, ...] = (1.0,)
+    n_average: int = 1
+
+    def describe(self) -> str:
+        human = ("continuous" if self.human_rate_hz == 0
+                 else f"held at {self.human_rate_hz:g} Hz")
+        if self.human_delay_s > 0:
+            human += f", {self.human_delay_s * 1e3:g} ms delay"
+        return f"{1 / self.period_s:g} Hz, human {human}, N = {self.n_average}"
+
+
+def timing_of(config: ScenarioConfig) -> Timing:
+    """The ``Timing`` of a scenario."""
+    kernel = SENSOR_KERNELS["ideal" if config.sensors == "ideal" else "difference"]
+    return Timing(config.prosthesis.period_s, config.human.rate_hz,
+                  config.human.delay_samples / config.human.rate_hz
+                  if config.human.rate_hz > 0 else 0.0,
+                  kernel, config.prosthesis.estimator_n)
+
+
+@dc.dataclass
+class Prediction:
+    """The contraction factor along the stance (its worst sample), its time
+    constant and the walk / fall it predicts."""
+
+    factor: float
+    factor_median: float
+    time_constant_s: float
+    walks: bool
+
+
+def predict_variant(samples: list[AuthoritySample], model: str, timing: Timing,
+                    epsilon: float) -> Prediction:
+    """The recursion's factor at each sample for the QP model ``model`` and ``timing``."""
+    w = human_lag_weights(timing.period_s, timing.human_rate_hz, timing.human_delay_s)
+    factors = [contraction_factor(s.model[model], s.react, s.held, w, timing.sensor_kernel,
+                                  timing.n_average) for s in samples]
+    worst = max(factors)
+    tc = time_constant(worst, timing.period_s)
+    return Prediction(worst, float(np.median(factors)), tc, tc < epsilon)
+
+
+def stance_samples(logs: dict[str, np.ndarray], count: int, margin: int = 5) -> np.ndarray:
+    """Indices of ``count`` logged states spread over the first full stance (ps)."""
+    domain = np.round(logs["domain"][:, 0])
+    ps = np.flatnonzero(domain == PS)
+    breaks = np.flatnonzero(np.diff(ps) > 1)
+    end = ps[breaks[0]] if len(breaks) else ps[-1]
+    return np.linspace(ps[0] + margin, end - margin, count).astype(int)
+
+
+def authority_samples(config: ScenarioConfig, count: int = 12,
+                      reflected: dict[str, ReflectedInertiaConfig] | None = None
+                      ) -> list[AuthoritySample]:
+    """a_react, a_held and each variant's a_m at ``count`` states of a stance.
+
+    The states come from an id-clf-qp-ff walk of ``config`` with a continuous
+    human (the gait's orbit: the authorities are functions of the state; the
+    timing enters only through ``Timing``). Models: ``fest`` (eq. 4, the
+    prosthesis alone) and one reflected-inertia model per entry of
+    ``reflected`` (default: ``fest-ri``, ``config.prosthesis.reflected_inertia``).
+    """
+    if reflected is None:
+        reflected = {"fest-ri": config.prosthesis.reflected_inertia}
+    run = dc.replace(config, controller="id-clf-qp-ff", steps=2,
+                     human=dc.replace(config.human, rate_hz=0.0, delay_s=0.0),
+                     prosthesis=dc.replace(config.prosthesis, stance="id-clf-qp-ff"))
+    logs = simulate(run).logs
+    built = build_diagram(run)
+    plant, gait = built.plant, built.gait
+    human = built.diagram.GetSubsystemByName("human_controller")
+    params = load_model_params(config.params_file or None)
+    sub_urdf = model_path(params, "prosthesis", config.model_config)
+    full = PlanarModel(model_path(params, "human_prosthesis", config.model_config))
+    models = {"fest": ProsthesisSubsystem(PlanarModel(sub_urdf))}
+    for name, ri in reflected.items():
+        models[name] = ProsthesisSubsystem(ReflectedHumanModel(sub_urdf, full, gait.domain("ps"),
+                                                               ri))
+    sub, g = PlanarModel(sub_urdf), gait.domain("ps").prosthesis_part()
+    nq = plant.model.nq
+    samples = []
+    for i in stance_samples(logs, count):
+        q, v = logs["x"][i, :nq], logs["x"][i, nq:]
+        react, held = closed_loop_authority(plant, human, sub, g, q, v)
+        s = subsystem_state_from_full(plant.model, sub, q, v)
+        tau = output_terms(sub, s.q, s.v, g.outputs, g.curves, g.stance_foot, g.theta_plus,
+                           g.theta_minus).tau
+        samples.append(AuthoritySample(tau, react, held, {
+            name: model_authority(m, g, s.q, s.v) for name, m in models.items()}))
+    return samples
+
+
+#: The grid of issue 14: controller rate × the human's timing × variant.
+GRID_RATES_HZ = (200.0, 1000.0, 5000.0, 20000.0)
+GRID_HUMANS = (("continuous", 0.0, 0.0), ("held at 1 kHz", 1000.0, 0.0),
+               ("10 ms delay", 1000.0, 0.01))
+GRID_VARIANTS = ("fest", "fest-ri")
+
+
+@dc.dataclass
+class TableRow:
+    rate_hz: float
+    human: str
+    variant: str
+    prediction: Prediction
+
+
+def prediction_table(samples: list[AuthoritySample], config: ScenarioConfig,
+                     rates_hz=GRID_RATES_HZ, humans=GRID_HUMANS, variants=GRID_VARIANTS
+                     ) -> list[TableRow]:
+    """The predicted factor and walk / fall of each grid cell, with ``config``'s
+    sensors and N."""
+    base = timing_of(config)
+    rows = []
+    for rate in rates_hz:
+        for label, human_rate, delay in humans:
+            timing = dc.replace(base, period_s=1.0 / rate, human_rate_hz=human_rate,
+                                human_delay_s=delay)
+            for variant in variants:
+                rows.append(TableRow(rate, label, variant, predict_variant(
+                    samples, variant, timing, config.prosthesis.epsilon)))
+    return rows
+
+
+def format_table(rows: list[TableRow], measured: dict | None = None) -> str:
+    """A text table; ``measured`` maps (rate_hz, human, variant) to (walks, text)."""
+    lines = [f"{'rate':>7} {'human':<15} {'variant':<8} {'factor':>8} {'median':>7} "
+             f"{'t_c (ms)':>9} {'predicted':<9} measured"]
+    agree = total = 0
+    for r in rows:
+        p = r.prediction
+        tc = "inf" if math.isinf(p.time_constant_s) else f"{p.time_constant_s * 1e3:.1f}"
+        line = (f"{r.rate_hz:>7g} {r.human:<15} {r.variant:<8} {p.factor:>8.3f} "
+                f"{p.factor_median:>7.3f} {tc:>9} {'walk' if p.walks else 'fall':<9}")
+        key = (r.rate_hz, r.human, r.variant)
+        if measured and key in measured:
+            walks, text = measured[key]
+            agree, total = agree + (walks == p.walks), total + 1
+            line += f" {'walk' if walks else 'fall'} ({text})"
+        lines.append(line)
+    if total:
+        lines.append(f"agreement: {agree}/{total} = {agree / total:.0%}")
+    return "\n".join(lines)
+
+
+def best_scale(samples: list[AuthoritySample], scales: dict[str, float], timing: Timing,
+               epsilon: float) -> tuple[float, Prediction]:
+    """The scale s whose model (sampled under the name in ``scales``) has the
+    smallest worst-case factor under ``timing``: the analysis, not a run, picks s."""
+    best = min(scales, key=lambda name: predict_variant(samples, name, timing, epsilon).factor)
+    return scales[best], predict_variant(samples, best, timing, epsilon)

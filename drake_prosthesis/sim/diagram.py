@@ -139,8 +139,11 @@ def add_controllers(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: 
     else:
         sensors = truth_sensors = builder.AddNamedSystem("sensors", ideal)
         motor = None
+    # Encoder velocities are position differences: the first after an impact straddles it.
+    settle = 1 if config.sensors == "hardware" else 0
     estimator = builder.AddNamedSystem("force_estimator", ForceEstimator(
-        stance_model(), pc.period_s, pc.estimator_n, sub_model() if reflected else None))
+        stance_model(), pc.period_s, pc.estimator_n, sub_model() if reflected else None,
+        settle))
     controller_model = sub_model()
     args = (ProsthesisSubsystem(controller_model), gait,
             prosthesis_torque_limits(params, controller_model), pc)
@@ -164,6 +167,8 @@ def add_controllers(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: 
     connect(estimator.GetOutputPort("F_hat"), controller.GetInputPort("F_hat"))
     if controller.HasInputPort("net_force"):
         connect(estimator.GetOutputPort("net_force"), controller.GetInputPort("net_force"))
+    if controller.HasInputPort("estimate_count"):
+        connect(estimator.GetOutputPort("count"), controller.GetInputPort("estimate_count"))
     connect(controller.GetOutputPort("u_s"), estimator.GetInputPort("u_s"))
     connect(controller.GetOutputPort("Jh_T_lambda"), estimator.GetInputPort("Jh_T_lambda"))
     # ID-CLF-QP+F_f: F_f of eq. 3 under the full-order feedback-linearizing torque.
