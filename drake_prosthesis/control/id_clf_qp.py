@@ -46,6 +46,11 @@ class QPWeights:
     max_iter: int = 20000
     #: Start OSQP from the last tick's solution (None: from its default).
     warm_start: bool = False
+    #: Divide each row of the dynamics equality by its largest coefficient before
+    #: OSQP sees it (the same constraint). OSQP's stopping tolerances are relative
+    #: to the constraint scale: with a subsystem model carrying the human (D̄ ~100×
+    #: the prosthesis's) the unscaled rows stop it ~3 % short in u_s.
+    scale_dynamics: bool = False
 
 
 @dc.dataclass
@@ -184,7 +189,11 @@ class IDCLFQP:
             return self.not_solved(mats)
         cost, dynamics, clf = self._evaluators
         cost.UpdateCoefficients(mats.Q, mats.b, is_convex=True)
-        dynamics.UpdateCoefficients(mats.Aeq, mats.beq)
+        if self.weights.scale_dynamics:
+            row = 1.0 / np.abs(mats.Aeq).max(axis=1)
+            dynamics.UpdateCoefficients(mats.Aeq * row[:, None], mats.beq * row)
+        else:
+            dynamics.UpdateCoefficients(mats.Aeq, mats.beq)
         clf.UpdateCoefficients(mats.Aclf, self._no_lower_bound, np.array([mats.clf_ub]))
         return self.run_solver(self.prog, self.vars, mats)
 

@@ -172,7 +172,8 @@ class ProsthesisController(LeafSystem):
                           np.diag(np.repeat(q_diag, len(self.joints))))
         self.qp = IDCLFQP(stance_subsystem or subsystem, self.clf, self.u_max,
                           QPWeights(config.qp_sigma, config.qp_rho, config.qp_max_iter,
-                                    config.qp_warm_start))
+                                    config.qp_warm_start,
+                                    scale_dynamics=config.stance == "id-clf-qp-fest-ri"))
         nq, nv, nu = self.model.nq, self.model.nv, self.model.B.shape[1]
         self.nq, self.nv, self.nu = nq, nv, nu
         self.x_port = self.DeclareVectorInputPort("x_bar", nq + nv)

@@ -149,8 +149,10 @@ def contraction_factor(a_model: float, a_react: float, a_held: float,
                        lag_weights: np.ndarray, sensor_kernel: tuple[float, ...] = (1.0,),
                        n_average: int = 1) -> float:
     """Spectral radius of the tick-to-tick torque-error recursion."""
-    g = np.trim_zeros(recursion_coefficients(a_model, a_react, a_held, lag_weights,
-                                             sensor_kernel, n_average), "b")
+    g = recursion_coefficients(a_model, a_react, a_held, lag_weights, sensor_kernel,
+                               n_average)
+    g[np.abs(g) < 1e-12] = 0.0  # round-off: a root of 1e-17 is 0.02 at degree 10
+    g = np.trim_zeros(g, "b")
     if len(g) == 0:
         return 0.0
     companion = np.zeros((len(g), len(g)))
