@@ -51,6 +51,10 @@ class QPWeights:
     #: to the constraint scale: with a subsystem model carrying the human (D̄ ~100×
     #: the prosthesis's) the unscaled rows stop it ~3 % short in u_s.
     scale_dynamics: bool = False
+    #: OSQP's adaptive_rho_interval (0: its default, which picks the interval from
+    #: the setup time: not deterministic). With the human in the model a fixed
+    #: 10 converges where the default hits max_iter near an active CLF constraint.
+    adaptive_rho_interval: int = 0
 
 
 @dc.dataclass
@@ -135,6 +139,9 @@ class IDCLFQP:
                            ("max_iter", self.weights.max_iter),
                            ("polishing", 1), ("verbose", 0)):
             self.options.SetOption(OsqpSolver.id(), key, value)
+        if self.weights.adaptive_rho_interval:
+            self.options.SetOption(OsqpSolver.id(), "adaptive_rho_interval",
+                                   self.weights.adaptive_rho_interval)
         # Constant blocks of the matrices, filled in place each tick.
         self._Q = np.zeros((n, n))
         self._Q_regularization = 2.0 * self.weights.sigma * np.eye(n)

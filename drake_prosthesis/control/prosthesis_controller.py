@@ -48,6 +48,8 @@ from drake_prosthesis.plant.hybrid_plant import PS
 from drake_prosthesis.plant.subsystem import ProsthesisSubsystem
 
 STANCE_LAWS = ("pd", "id-clf-qp", "id-clf-qp-ff", "id-clf-qp-fest", "id-clf-qp-fest-ri")
+#: OSQP settings of the -fest-ri QP, whose model carries the human (``QPWeights``).
+REFLECTED_QP = {"scale_dynamics": True, "adaptive_rho_interval": 10}
 #: The interaction term each QP stance law uses.
 STANCE_FORCES = {"id-clf-qp": "none", "id-clf-qp-ff": "exact", "id-clf-qp-fest": "estimate",
                  "id-clf-qp-fest-ri": "estimate"}
@@ -170,10 +172,11 @@ class ProsthesisController(LeafSystem):
         q_diag = np.array(config.clf_q_diag, float)
         self.clf = RESCLF(len(self.joints), config.epsilon,
                           np.diag(np.repeat(q_diag, len(self.joints))))
-        self.qp = IDCLFQP(stance_subsystem or subsystem, self.clf, self.u_max,
-                          QPWeights(config.qp_sigma, config.qp_rho, config.qp_max_iter,
-                                    config.qp_warm_start,
-                                    scale_dynamics=config.stance == "id-clf-qp-fest-ri"))
+        weights = QPWeights(config.qp_sigma, config.qp_rho, config.qp_max_iter,
+                            config.qp_warm_start)
+        if config.stance == "id-clf-qp-fest-ri":
+            weights = dc.replace(weights, **REFLECTED_QP)
+        self.qp = IDCLFQP(stance_subsystem or subsystem, self.clf, self.u_max, weights)
         nq, nv, nu = self.model.nq, self.model.nv, self.model.B.shape[1]
         self.nq, self.nv, self.nu = nq, nv, nu
         self.x_port = self.DeclareVectorInputPort("x_bar", nq + nv)

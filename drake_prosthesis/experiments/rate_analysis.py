@@ -334,3 +334,38 @@ def best_scale(samples: list[AuthoritySample], scales: dict[str, float], timing:
     smallest worst-case factor under ``timing``: the analysis, not a run, picks s."""
     best = min(scales, key=lambda name: predict_variant(samples, name, timing, epsilon).factor)
     return scales[best], predict_variant(samples, best, timing, epsilon)
+
+
+#: A measured walk: all steps, and a stance knee that tracks (rms at most this).
+WALK_RMS_DEG = 2.0
+VARIANT_LAWS = {"fest": "id-clf-qp-fest", "fest-ri": "id-clf-qp-fest-ri"}
+
+
+def grid_config(config: ScenarioConfig, rate_hz: float, human_rate_hz: float, delay_s: float,
+                variant: str, steps: int) -> ScenarioConfig:
+    """``config`` at one grid cell (the sensors' rate follows the controller's)."""
+    law = VARIANT_LAWS[variant]
+    return dc.replace(
+        config, controller=law, steps=steps,
+        human=dc.replace(config.human, rate_hz=human_rate_hz, delay_s=delay_s),
+        hardware=dc.replace(config.hardware, rate_hz=rate_hz),
+        prosthesis=dc.replace(config.prosthesis, stance=law, rate_hz=rate_hz))
+
+
+def measure_cell(config: ScenarioConfig) -> tuple[bool, str]:
+    """Runs one cell: (walks, "steps, rms")."""
+    s = simulate(config).summary
+    rms = s.get("rms_stance_knee_deg", math.nan)
+    walks = not s["fell"] and s["steps_completed"] >= config.steps and rms <= WALK_RMS_DEG
+    return walks, f"{s['steps_completed']} steps, {rms:.2f} deg"
+
+
+def measure_grid(config: ScenarioConfig, rows: list[TableRow], steps: int = 4) -> dict:
+    """The measured outcome of each row's cell, keyed as ``format_table`` expects."""
+    humans = {label: (rate, delay) for label, rate, delay in GRID_HUMANS}
+    measured = {}
+    for r in rows:
+        human_rate, delay = humans[r.human]
+        cell = grid_config(config, r.rate_hz, human_rate, delay, r.variant, steps)
+        measured[(r.rate_hz, r.human, r.variant)] = measure_cell(cell)
+    return measured

@@ -143,4 +143,24 @@ def controller_metrics(logs: dict[str, np.ndarray], steps: int, u_max: np.ndarra
     if used.any():
         err = estimated[used] - true[used]
         metrics["force_estimate_nrmse"] = _rms(err.ravel()) / _rms(true[used].ravel())
+        metrics["force_estimate_nrmse_same_tick"] = same_tick_nrmse(estimated, true, used,
+                                                                    stance)
     return metrics
+
+
+def same_tick_nrmse(estimated: np.ndarray, true: np.ndarray, used: np.ndarray,
+                    stance: np.ndarray) -> float | None:
+    """NRMSE of the estimate against the force of the tick it was measured over.
+
+    ``force_estimate_nrmse`` compares the force the QP used at tick k (eq. 9:
+    𝓕_{k−1}, measured over the previous tick, under the previous torque) with
+    the force at k: between ticks that differ by the torque's own step, which
+    at 1 kHz dominates. Here the estimate completed at tick k+1 (row k+1)
+    meets the true force at the end of that tick (row k): the estimator's
+    accuracy, without the one-tick lag that eq. 9 then adds.
+    """
+    pairs = used[1:] & stance[:-1]
+    if not pairs.any():
+        return None
+    est, ref = estimated[1:][pairs], true[:-1][pairs]
+    return _rms((est - ref).ravel()) / _rms(ref.ravel())
