@@ -32,11 +32,12 @@ from drake_prosthesis.hardware.hardware_config import HardwareConfig
 from drake_prosthesis.hardware.hardware_sensors import HardwareSensors
 from drake_prosthesis.hardware.ideal_sensors import IdealSensors
 from drake_prosthesis.hardware.motor import MotorDrive
+from drake_prosthesis.models.names import SOCKET_FRAME
 from drake_prosthesis.models.params import ProsthesisParams
 from drake_prosthesis.plant.constraints import InterfaceConstraint, PointContact, stack
 from drake_prosthesis.plant.hybrid_plant import PNS, PS, HumanProsthesisPlant, PlantConfig
 from drake_prosthesis.plant.planar_model import PlanarModel
-from drake_prosthesis.plant.subsystem import SOCKET_FRAME, subsystem_state_from_full
+from drake_prosthesis.plant.subsystem import subsystem_state_from_full
 
 T = 0.005  # the default 200 Hz tick
 #: Counts per motor revolution of a (practically) infinite-resolution encoder:
@@ -58,15 +59,13 @@ def _joints(sub: PlanarModel) -> list[str]:
 
 def _imu(model: PlanarModel, q, v) -> tuple[float, float]:
     """The true socket pitch and pitch rate."""
-    model.set_state(q, v)
-    return (model.frame_pitch(SOCKET_FRAME),
-            float(model.frame_twist_jacobian(SOCKET_FRAME)[2] @ v))
+    return (model.frame_pitch(q, SOCKET_FRAME),
+            float(model.frame_twist_jacobian(q, SOCKET_FRAME)[2] @ v))
 
 
 def _constrained(model: PlanarModel, q, v, foot: str):
     """v projected onto the domain's constraints: interface rigid, ``foot`` at rest."""
-    model.set_state(q, v)
-    anchor = tuple(model.point_position(foot))
+    anchor = tuple(model.point_position(q, foot))
     J = stack(model, [InterfaceConstraint(), PointContact(foot, anchor)], q, v).J
     return v - np.linalg.pinv(J) @ (J @ v)
 
@@ -116,8 +115,7 @@ def test_stance_base_state_is_the_true_state_up_to_the_sole_offset(request, conf
     q, v = random_state(full, seed)
     v = _constrained(full, q, v, SOLE)
     true = subsystem_state_from_full(full, sub, q, v)
-    full.set_state(q, v)
-    sole = full.point_position(SOLE)
+    sole = full.point_position(q, SOLE)
     joints = _joints(sub)
     pitch, rate = _imu(full, q, v)
     est = stance_base_state(sub, joints, q[[full.q_index(j) for j in joints]],
@@ -126,9 +124,8 @@ def test_stance_base_state_is_the_true_state_up_to_the_sole_offset(request, conf
     offset[sub.q_index("base_x")], offset[sub.q_index("base_z")] = sole
     np.testing.assert_allclose(est.q + offset, true.q, atol=1e-12)
     np.testing.assert_allclose(est.v, true.v, atol=1e-10)
-    sub.set_state(est.q, est.v)
-    np.testing.assert_allclose(sub.point_position(SOLE), 0.0, atol=1e-12)
-    np.testing.assert_allclose(sub.point_velocity(SOLE), 0.0, atol=1e-10)
+    np.testing.assert_allclose(sub.point_position(est.q, SOLE), 0.0, atol=1e-12)
+    np.testing.assert_allclose(sub.point_velocity(est.q, est.v, SOLE), 0.0, atol=1e-10)
 
 
 def test_swing_base_state_holds_position_and_zeroes_translation(sub_sim):
@@ -147,9 +144,8 @@ def test_flat_foot_gives_the_base_pitch_from_knee_and_ankle(sub_full, sub_sim):
     assert pitch == pytest.approx(angles[1] - angles[0])
     assert rate == pytest.approx(rates[1] - rates[0])
     est = stance_base_state(sub_full, joints, angles, rates, pitch, rate)
-    sub_full.set_state(est.q, est.v)
-    assert sub_full.frame_pitch("prosthesis_foot") == pytest.approx(0.0, abs=1e-12)
-    assert sub_full.frame_twist_jacobian("prosthesis_foot")[2] @ est.v == pytest.approx(
+    assert sub_full.frame_pitch(est.q, "prosthesis_foot") == pytest.approx(0.0, abs=1e-12)
+    assert sub_full.frame_twist_jacobian(est.q, "prosthesis_foot")[2] @ est.v == pytest.approx(
         0.0, abs=1e-12)
     with pytest.raises(ValueError, match="ankle"):
         flat_foot_pitch(sub_sim, ["prosthesis_knee"], [0.4], [2.0])
@@ -197,13 +193,13 @@ def _rig(full_sim: PlanarModel, sub_sim: PlanarModel, config: HardwareConfig,
     builder.Connect(u_s.get_output_port(), plant.GetInputPort("u_s"))
     hardware = builder.AddSystem(HardwareSensors(
         PlanarModel(full_sim.urdf), PlanarModel(sub_sim.urdf), _gait(), config,
-        ProsthesisParams()))
+        ProsthesisParams(), T))
     ideal = builder.AddSystem(IdealSensors(PlanarModel(full_sim.urdf),
                                            PlanarModel(sub_sim.urdf), _gait()))
     for system in (hardware, ideal):
         builder.Connect(plant.GetOutputPort("x"), system.GetInputPort("x"))
         builder.Connect(plant.GetOutputPort("domain"), system.GetInputPort("domain"))
-    consumer = builder.AddSystem(_Consumer(sub_sim.nq + sub_sim.nv, config.period_s))
+    consumer = builder.AddSystem(_Consumer(sub_sim.nq + sub_sim.nv, T))
     builder.Connect(hardware.GetOutputPort("x_bar"), consumer.get_input_port(0))
     sim = Simulator(builder.Build())
     root = sim.get_mutable_context()
@@ -213,8 +209,7 @@ def _rig(full_sim: PlanarModel, sub_sim: PlanarModel, config: HardwareConfig,
     for joint, deg in (("base_pitch", 3.0), ("left_hip", 4.0), ("left_knee", 8.0),
                        ("right_hip", 2.0), ("prosthesis_knee", 4.0)):
         q[model.q_index(joint)] = np.radians(deg)
-    model.set_state(q, np.zeros(model.nv))
-    foot = model.point_position(FEET[domain])
+    foot = model.point_position(q, FEET[domain])
     q[model.q_index("base_x")] -= foot[0]
     q[model.q_index("base_z")] -= foot[1]
     v = _constrained(model, q, 0.5 * np.random.default_rng(1).normal(size=model.nv),
@@ -235,7 +230,7 @@ def _ports(system) -> tuple[list, list]:
 def test_hardware_sensors_have_the_ideal_sensors_ports(request, config):
     full = request.getfixturevalue("full_sim" if config == "sim" else "full")
     sub = request.getfixturevalue("sub_sim" if config == "sim" else "sub_full")
-    hardware = HardwareSensors(full, sub, _gait(), HardwareConfig(), ProsthesisParams())
+    hardware = HardwareSensors(full, sub, _gait(), HardwareConfig(), ProsthesisParams(), T)
     assert _ports(hardware) == _ports(IdealSensors(full, sub, _gait()))
 
 
@@ -254,8 +249,7 @@ def test_hardware_sensors_equal_ideal_up_to_sole_offset_and_differencing(full_si
         rig.sim.AdvanceTo(k * T)
         hw, ideal = rig.eval(rig.hardware, "x_bar"), rig.eval(rig.ideal, "x_bar")
         x = rig.x()
-        full.set_state(x[:full.nq], x[full.nq:])
-        sole = full.point_position(SOLE)
+        sole = full.point_position(x[:full.nq], SOLE)
         # Positions: the same, up to the sole's position.
         np.testing.assert_allclose(hw[[ip, ik]], ideal[[ip, ik]], atol=1e-12)
         np.testing.assert_allclose(hw[[ix, iz]] + sole, ideal[[ix, iz]], atol=1e-12)
@@ -265,8 +259,7 @@ def test_hardware_sensors_equal_ideal_up_to_sole_offset_and_differencing(full_si
         knee_rate = ideal[nq + vk] if previous_knee is None else (
             (ideal[ik] - previous_knee) / T)
         assert hw[nq + vk] == pytest.approx(knee_rate, abs=1e-9)
-        sub.set_state(ideal[:nq], ideal[nq:])
-        J = sub.point_jacobian(SOLE)
+        J = sub.point_jacobian(ideal[:nq], SOLE)
         correction = np.linalg.solve(J[:, vxz], J[:, vk] * (knee_rate - ideal[nq + vk]))
         np.testing.assert_allclose(hw[nq:][vxz], ideal[nq:][vxz] - correction, atol=1e-6)
         if k > 0:
@@ -331,7 +324,7 @@ def _open_loop(full_sim: PlanarModel, sub_sim: PlanarModel, configs: list[Hardwa
     for config in configs:
         s = builder.AddSystem(HardwareSensors(PlanarModel(full_sim.urdf),
                                               PlanarModel(sub_sim.urdf), _gait(), config,
-                                              ProsthesisParams(), faults))
+                                              ProsthesisParams(), T, faults))
         builder.Connect(x_source.get_output_port(), s.GetInputPort("x"))
         builder.Connect(d_source.get_output_port(), s.GetInputPort("domain"))
         systems.append(s)
@@ -400,7 +393,7 @@ def test_foot_switch_reports_the_domain_late_by_whole_ticks(full_sim, sub_sim):
 def test_flat_foot_needs_an_ankle(full_sim, sub_sim):
     with pytest.raises(UserError, match="base_pitch_from"):
         HardwareSensors(full_sim, sub_sim, _gait(), HardwareConfig(base_pitch_from="flat-foot"),
-                        ProsthesisParams())
+                        ProsthesisParams(), T)
 
 
 # --- MotorDrive -------------------------------------------------------------------------
@@ -421,7 +414,7 @@ class _Commands(LeafSystem):
 def _drive(sub: PlanarModel, config: HardwareConfig, source: LeafSystem):
     builder = DiagramBuilder()
     source = builder.AddSystem(source)
-    drive = builder.AddSystem(MotorDrive(sub, ProsthesisParams(), config))
+    drive = builder.AddSystem(MotorDrive(sub, ProsthesisParams(), config, T))
     builder.Connect(source.get_output_port(0), drive.GetInputPort("u_command"))
     sim = Simulator(builder.Build())
 
@@ -457,20 +450,21 @@ def test_motor_drive_delays_by_exactly_the_latency(sub_sim, latency):
 
 def test_motor_drive_refuses_a_latency_longer_than_a_step(sub_sim):
     with pytest.raises(UserError, match="latency_ticks"):
-        MotorDrive(sub_sim, ProsthesisParams(), HardwareConfig(latency_ticks=2))
+        MotorDrive(sub_sim, ProsthesisParams(), HardwareConfig(latency_ticks=2), T)
 
 
 # --- HardwareConfig ---------------------------------------------------------------------
-def test_default_hardware_config_is_the_papers_200_hz_prosthesis():
+def test_default_hardware_config_is_the_papers_noise_free_prosthesis():
     config = load_typed(HardwareConfig, data="")
     assert config == HardwareConfig()
-    assert (config.rate_hz, config.encoder_counts_per_rev, config.latency_ticks) == (
-        200.0, 8192, 0)
-    assert config.period_s == T and config.foot_switch_delay_ticks == 0
+    assert (config.encoder_counts_per_rev, config.latency_ticks) == (8192, 0)
+    assert config.foot_switch_delay_ticks(T) == 0
+    # The delay rounds up to whole ticks of the prosthesis's one period.
+    assert dc.replace(config, foot_switch_delay_s=0.007).foot_switch_delay_ticks(T) == 2
+    assert dc.replace(config, foot_switch_delay_s=0.010).foot_switch_delay_ticks(T) == 2
 
 
 BAD_CONFIGS = [
-    ("rate_hz", 0.0), ("rate_hz", -200.0), ("rate_hz", float("nan")),
     ("encoder_counts_per_rev", 0), ("encoder_counts_per_rev", -8192),
     ("encoder_counts_per_rev", 8192.5),
     ("latency_ticks", 2), ("latency_ticks", -1),
@@ -489,7 +483,7 @@ def test_unphysical_hardware_config_is_a_one_line_error_naming_the_field(field, 
     assert f"hardware.{field}" in message and "\n" not in message
 
 
-@pytest.mark.parametrize("text, field", [("rate_hz: 0", "rate_hz"),
+@pytest.mark.parametrize("text, field", [("rate_hz: 200", "rate_hz"),
                                          ("encoder_counts_per_rev: -4096",
                                           "encoder_counts_per_rev"),
                                          ("latency_ticks: 3", "latency_ticks"),

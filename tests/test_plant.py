@@ -44,15 +44,13 @@ def test_zero_torque_stance_conserves_energy_and_constraints(full_sim, baumgarte
     config = PlantConfig(min_step_length_m=1e3, baumgarte_rate=baumgarte)
     sim, plant, ctx = _zero_torque_sim(full_sim, config, pose)
     q, v = plant.qv(ctx)
-    full_sim.set_state(q, v)
-    e0 = full_sim.energy()
+    e0 = full_sim.energy(q, v)
     worst_e, worst_h, worst_hd, max_ke = 0.0, 0.0, 0.0, 0.0
     for t in np.linspace(0.01, 1.0, 100):
         sim.AdvanceTo(t)
         q, v = plant.qv(ctx)
-        full_sim.set_state(q, v)
-        worst_e = max(worst_e, abs(full_sim.energy() - e0))
-        max_ke = max(max_ke, full_sim.kinetic_energy())
+        worst_e = max(worst_e, abs(full_sim.energy(q, v) - e0))
+        max_ke = max(max_ke, full_sim.kinetic_energy(q, v))
         r = plant.GetOutputPort("constraint_residual").Eval(ctx)
         worst_h, worst_hd = max(worst_h, r[0]), max(worst_hd, r[1])
     assert max_ke > 50.0, "the walker should have collapsed and gained kinetic energy"
@@ -74,13 +72,12 @@ def test_foot_strike_applies_the_impact_map_and_switches_domain(full_sim):
     h = plant.hybrid(ctx)
     assert h.steps == 1 and h.domain == PNS
     q, v = plant.qv(ctx)
-    full_sim.set_state(q, v)
-    foot = full_sim.point_position("left_sole")
+    foot = full_sim.point_position(q, "left_sole")
     # The strike was localized on the ground, past the minimum step length.
     assert abs(foot[1]) < 1e-4
-    assert foot[0] - full_sim.point_position("prosthesis_sole")[0] >= 0.15
+    assert foot[0] - full_sim.point_position(q, "prosthesis_sole")[0] >= 0.15
     assert np.allclose([h.stance_x, h.stance_z], foot, atol=1e-6)
-    assert np.abs(full_sim.point_velocity("left_sole")).max() < 1e-3
+    assert np.abs(full_sim.point_velocity(q, v, "left_sole")).max() < 1e-3
 
 
 def test_passive_scenario_falls_and_stops_cleanly():
@@ -134,8 +131,9 @@ def test_scenario_config_file_with_unknown_key_is_exit_2(tmp_path, capsys):
 
 
 def test_diagram_cli_writes_dot(tmp_path):
-    assert main(["diagram", "--scenario", "passive", "--out", str(tmp_path)]) == 0
-    dot = (tmp_path / "passive.dot").read_text()
+    assert main(["diagram", "--scenario", "passive", "--detail", "full",
+                 "--out", str(tmp_path)]) == 0
+    dot = (tmp_path / "passive-full.dot").read_text()
     for name in ("plant", "human_controller", "prosthesis_controller", "scene_graph",
                  "u_r", "u_s", "F_f", "lambda_g"):
         assert name in dot
@@ -147,9 +145,9 @@ def test_same_config_gives_identical_logs():
     from drake_prosthesis.hardware.faults import Fault
     config = load_scenario("paper-hardware", controller="id-clf-qp-fest", steps=1)
     config.max_sim_time_s = 0.3
-    config.hardware.encoder_noise_rad = 1e-3
-    config.hardware.imu_pitch_noise_rad = 1e-3
-    config.hardware.seed = 7
+    config.prosthesis.hardware.encoder_noise_rad = 1e-3
+    config.prosthesis.hardware.imu_pitch_noise_rad = 1e-3
+    config.prosthesis.hardware.seed = 7
     config.faults.events = [Fault("encoder-dropped", 0.1, 0.01)]
     from drake_prosthesis.control.prosthesis_controller import Diagnostics
     timing = Diagnostics._fields.index("qp_solve_us")  # wall-clock, not state
@@ -162,6 +160,6 @@ def test_same_config_gives_identical_logs():
     a, b = logs(simulate(config)), logs(simulate(config))
     for key in a:
         assert np.array_equal(a[key], b[key]), key
-    config.hardware.seed = 8
+    config.prosthesis.hardware.seed = 8
     c = logs(simulate(config))
     assert not np.array_equal(a["diagnostics"], c["diagnostics"])

@@ -84,7 +84,7 @@ def test_contraction_factor_against_a_measured_one():
     human = ref.diagram.GetSubsystemByName("human_controller")
     react, held_authority = ra.closed_loop_authority(plant, human, sub, gait, q, v)
     s = subsystem_state_from_full(plant.model, sub, q, v)
-    a_m = ra.model_authority(ref.controller.qp.sub, gait, s.q, s.v)
+    a_m = ra.model_authority(ref.controller.qp.sub, gait, s.q, s.v)  # the QP's own model
     predicted = ra.contraction_factor(a_m, react, held_authority, [1.0])
     measured = np.array([errors[0] / delta, *(np.array(errors[1:]) / errors[:-1])])
     assert 0.5 < predicted < 0.95  # a case where the factor is neither 0 nor 1

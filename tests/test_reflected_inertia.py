@@ -18,8 +18,10 @@ from drake_prosthesis.control.reflected_inertia import (
 from drake_prosthesis.control.res_clf import RESCLF
 from drake_prosthesis.experiments import rate_analysis as ra
 from drake_prosthesis.models.generation import model_path
+from drake_prosthesis.models.names import PS
 from drake_prosthesis.models.params import ModelParams
-from drake_prosthesis.plant.hybrid_plant import HumanProsthesisPlant, PlantConfig
+from drake_prosthesis.plant.constraints import stack
+from drake_prosthesis.plant.dynamics import solve_constrained, solve_kkt
 from drake_prosthesis.plant.planar_model import PlanarModel
 from drake_prosthesis.plant.subsystem import (
     SOCKET_FRAME,
@@ -45,8 +47,7 @@ def setup():
     context = built.plant.GetMyMutableContextFromRoot(root)
     built.plant.set_initial_state(context, *gait_initial_state(built.plant, built.gait))
     simulator.AdvanceTo(0.17)
-    plant = HumanProsthesisPlant(load("human_prosthesis", "sim"), PlantConfig())
-    return built.gait, plant, *built.plant.qv(context)
+    return built.gait, built.plant, *built.plant.qv(context)
 
 
 def reflected(gait, form: str, scale: float = 1.0) -> ReflectedHumanModel:
@@ -65,13 +66,11 @@ def test_the_map_puts_the_socket_where_the_subsystem_state_says(setup):
     s = subsystem_state(plant, q, v)
     for form in ("lumped", "slaved", "tracking"):
         m = reflected(gait, form)
-        m.set_state(s.q, s.v)
-        h = m.human_map()
-        m.full.set_state(h.q, h.v)
-        pose = [*m.full.point_position(SOCKET_FRAME), m.full.frame_pitch(SOCKET_FRAME)]
+        h = m.human_map(s.q, s.v)
+        pose = [*m.full.point_position(h.q, SOCKET_FRAME), m.full.frame_pitch(h.q, SOCKET_FRAME)]
         assert pose == pytest.approx(s.q[:3], abs=1e-12)
-        assert m.full.frame_twist_jacobian(SOCKET_FRAME) @ h.v == pytest.approx(s.v[:3],
-                                                                             abs=1e-12)
+        assert m.full.frame_twist_jacobian(h.q, SOCKET_FRAME) @ h.v == pytest.approx(
+            s.v[:3], abs=1e-12)
 
 
 def test_lumped_inertia_is_drakes_composite_inertia_of_the_human_about_the_socket(setup):
@@ -80,17 +79,16 @@ def test_lumped_inertia_is_drakes_composite_inertia_of_the_human_about_the_socke
     gait, plant, q, v = setup
     s = subsystem_state(plant, q, v)
     m = reflected(gait, "lumped")
-    m.set_state(s.q, s.v)
-    added = m.mass_matrix() - m.subsystem_mass_matrix()
+    added = m.mass_matrix(s.q) - m.subsystem_mass_matrix(s.q)
     full = m.full
-    full.set_state(m.human_map().q, np.zeros(full.nv))
+    context = full.context_at(m.human_map(s.q, s.v).q)
     from pydrake.multibody.tree import BodyIndex
     sub_bodies = {m.plant.get_body(BodyIndex(i)).name() for i in range(m.plant.num_bodies())}
     human = [BodyIndex(i) for i in range(1, full.plant.num_bodies())
              if full.plant.get_body(BodyIndex(i)).name() not in sub_bodies]
     socket = full.plant.GetFrameByName(SOCKET_FRAME)
-    M_S = full.plant.CalcSpatialInertia(full.context, socket, human)
-    R_WS = full.plant.CalcRelativeRotationMatrix(full.context, full.world, socket)
+    M_S = full.plant.CalcSpatialInertia(context, socket, human)
+    R_WS = full.plant.CalcRelativeRotationMatrix(context, full.world, socket)
     M_W = M_S.ReExpress(R_WS).CopyToFullMatrix6()
     mass = sum(full.plant.get_body(b).default_mass() for b in human)
     assert mass == pytest.approx(75.0, rel=0.01)
@@ -106,9 +104,9 @@ def test_tracking_model_is_the_closed_loop_with_the_feedback_linearizing_human(s
     gait, plant, q, v = setup
     s = subsystem_state(plant, q, v)
     m = reflected(gait, "tracking")
-    m.set_state(s.q, s.v)
-    h = m.human_map()
-    human = HumanController(plant, gait, HumanControlConfig(rate_hz=0.0))
+    h = m.human_map(s.q, s.v)
+    human = HumanController(load("human_prosthesis", "sim"), plant.constraints_per_domain(),
+                            gait, HumanControlConfig(rate_hz=0.0))
     sub = ProsthesisSubsystem(m)
     for u in (0.0, 40.0):
         true = _closed_loop_subsystem_accel(plant, human, h.q, h.v, u)
@@ -120,11 +118,9 @@ def test_tracking_model_is_the_closed_loop_with_the_feedback_linearizing_human(s
 
 
 def _closed_loop_subsystem_accel(plant, human, q, v, u):
-    from drake_prosthesis.plant.dynamics import solve_constrained
-    from drake_prosthesis.plant.hybrid_plant import PS
     u_s = np.array([u])
     u_r = human.torque(q, v, u_s, PS)[0]
-    anchor = plant.model.point_position(plant.feet[PS])
+    anchor = plant.model.point_position(q, plant.feet[PS])
     sol = solve_constrained(plant.model, plant.constraints(PS, anchor), q, v,
                             plant.torque_vector(u_r, u_s))
     return subsystem_state_from_full(plant.model, load("prosthesis", "sim"), q, v,
@@ -132,14 +128,9 @@ def _closed_loop_subsystem_accel(plant, human, q, v, u):
 
 
 def _model_accel(sub: ProsthesisSubsystem, q, v, u):
-    from drake_prosthesis.plant.constraints import stack
     m = sub.model
-    m.set_state(q, v)
     c = stack(m, sub.stance_constraints(), q, v)
-    k = c.J.shape[0]
-    kkt = np.block([[m.mass_matrix(), -c.J.T], [c.J, np.zeros((k, k))]])
-    rhs = np.concatenate([m.B[:, 0] * u - m.bias(), -c.Jdot_v])
-    return np.linalg.solve(kkt, rhs)[:m.nv]
+    return solve_kkt(m.mass_matrix(q), c.J, m.B[:, 0] * u - m.bias(q, v), -c.Jdot_v)[0]
 
 
 @pytest.mark.parametrize("form", ["lumped", "tracking"])
@@ -169,6 +160,5 @@ def test_scale_zero_is_the_prosthesis_alone(setup):
     gait, plant, q, v = setup
     s = subsystem_state(plant, q, v)
     m = reflected(gait, "tracking", scale=0.0)
-    m.set_state(s.q, s.v)
-    assert m.mass_matrix() == pytest.approx(m.subsystem_mass_matrix(), abs=1e-12)
-    assert m.bias() == pytest.approx(m.subsystem_bias(), abs=1e-12)
+    assert m.mass_matrix(s.q) == pytest.approx(m.subsystem_mass_matrix(s.q), abs=1e-12)
+    assert m.bias(s.q, s.v) == pytest.approx(m.subsystem_bias(s.q, s.v), abs=1e-12)

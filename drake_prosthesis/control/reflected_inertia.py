@@ -67,7 +67,7 @@ INTERFACE_JOINTS = ("socket_x", "socket_z", "socket_pitch")
 class ReflectedInertiaConfig:
     """The human's inertia at the socket (``id-clf-qp-fest-ri``): form and scale s."""
 
-    form: str = "slaved"
+    form: str = "tracking"
     scale: float = 1.0
     #: Phase of the fixed posture of the ``lumped`` form.
     lumped_phase: float = 0.5
@@ -120,11 +120,10 @@ class ReflectedHumanModel(PlanarModel):
         self._full_base_q = [full.q_index(j) for j in BASE_JOINTS]
         self._full_base_v = [full.v_index(j) for j in BASE_JOINTS]
 
-    def human_map(self) -> HumanMap:
-        """φ, Φ and c at the current subsystem state (module docstring)."""
-        g, q, v = self.human, self._q, self._v
-        ph = self.memoized(("phase", g.stance_foot, g.theta_plus, g.theta_minus),
-                           lambda: phase(self, g.stance_foot, g.theta_plus, g.theta_minus, v))
+    def human_map(self, q: np.ndarray, v: np.ndarray) -> HumanMap:
+        """φ, Φ and c at the subsystem state (q̄, q̄̇) (module docstring)."""
+        g = self.human
+        ph = phase(self, q, v, g.stance_foot, g.theta_plus, g.theta_minus)
         slaved = self.config.form in ("slaved", "tracking")
         tau = self.config.lumped_phase if self.config.form == "lumped" else ph.tau
         yd, dyd, _ = desired_outputs(g.curves, tau)
@@ -135,13 +134,11 @@ class ReflectedHumanModel(PlanarModel):
         qf = np.zeros(full.nq)
         qf[self._hq] = yd
         qf[self._full_joint_q] = q[self._sub_q[3:]]
-        full.set_state(qf, np.zeros(nf))
-        p0, th0 = full.point_position(SOCKET_FRAME), full.frame_pitch(SOCKET_FRAME)
+        p0, th0 = full.point_position(qf, SOCKET_FRAME), full.frame_pitch(qf, SOCKET_FRAME)
         pitch = q[self._sub_q[2]] - th0
         qf[self._full_base_q[:2]] = q[self._sub_q[:2]] - planar_rotation(pitch) @ p0
         qf[self._full_base_q[2]] = pitch
-        full.set_state(qf, np.zeros(nf))
-        J_S = full.frame_twist_jacobian(SOCKET_FRAME)
+        J_S = full.frame_twist_jacobian(qf, SOCKET_FRAME)
         base_inv = np.linalg.inv(J_S[:, self._full_base_v])
         A_h = np.outer(dyd, ph.J) if slaved else np.zeros((len(yd), self.nv))
         b_h = ddyd * ph.tau_dot**2 + dyd * ph.Jdot_v if slaved else np.zeros(len(yd))
@@ -151,30 +148,24 @@ class ReflectedHumanModel(PlanarModel):
         Phi[self._full_base_v] = base_inv @ (np.eye(self.nv)[self._sub_v[:3]]
                                              - J_S[:, self._hv] @ A_h)
         vf = Phi @ v
-        full.set_state(qf, vf)
         c = np.zeros(nf)
         c[self._hv] = b_h
         c[self._full_base_v] = base_inv @ (-J_S[:, self._hv] @ b_h
-                                           - full.frame_bias_acceleration(SOCKET_FRAME))
+                                           - full.frame_bias_acceleration(qf, vf, SOCKET_FRAME))
         return HumanMap(qf, vf, Phi, c)
 
-    def _reflected(self) -> tuple[np.ndarray, np.ndarray]:
-        """(Φᵀ D Φ, Φᵀ (D c + H)) of the full model at φ(q̄), or for ``tracking``
-        (Pᵀ D Φ, Pᵀ (D c + H))."""
-        m = self.human_map()
-        D, H = self.full.mass_matrix(), self.full.bias()
-        rows = m.Phi.T if self.config.form != "tracking" else self._tracking_rows(m.Phi)
-        return rows @ D @ m.Phi, rows @ (D @ m.c + H)
+    def _rows(self, m: HumanMap) -> np.ndarray:
+        """Φᵀ, or Pᵀ for ``tracking`` (module docstring)."""
+        return m.Phi.T if self.config.form != "tracking" else self._tracking_rows(m)
 
-    def _tracking_rows(self, Phi: np.ndarray) -> np.ndarray:
-        """Pᵀ (module docstring) at the full model's current state."""
-        full = self.full
-        names = full.actuator_names()
-        B_r = full.B[:, [i for i, n in enumerate(names) if not n.startswith("prosthesis_")]]
-        B_s = full.B[:, [i for i, n in enumerate(names) if n.startswith("prosthesis_")]]
+    def _tracking_rows(self, m: HumanMap) -> np.ndarray:
+        """Pᵀ (module docstring) at φ(q̄)."""
+        full, Phi = self.full, m.Phi
+        human, prosthesis = full.actuator_split()
+        B_r, B_s = full.B[:, human], full.B[:, prosthesis]
         interface = np.eye(full.nv)[:, [full.v_index(j) for j in INTERFACE_JOINTS]]
         Psi = np.hstack([B_r, interface])
-        S = np.hstack([B_s, full.point_jacobian(self.human.stance_foot).T])
+        S = np.hstack([B_s, full.point_jacobian(m.q, self.human.stance_foot).T])
         Q = Psi - S @ np.linalg.lstsq(S, Psi, rcond=None)[0]     # (I − S S⁺) Ψ
         Pt = Phi.T - Phi.T @ Psi @ np.linalg.solve(Q.T @ Psi, Q.T)
         S_bar = Phi.T @ S                                          # [B̄  J̄_hᵀ]
@@ -182,26 +173,30 @@ class ReflectedHumanModel(PlanarModel):
         w = np.linalg.svd(np.hstack([Psi, S]))[0][:, -1]           # ⟂ Ψ, S
         return Pt + np.outer(z_bar, w) / (w @ Phi @ z_bar)
 
-    def _terms(self) -> tuple[np.ndarray, np.ndarray]:
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """D̄_aug(q̄) = D̄ + s (rows D Φ − D̄) (read-only). Φ and the rows depend on q̄
+        only (the map's velocity part is linear in q̄̇)."""
         def compute():
-            D_sub, H_sub = self.subsystem_mass_matrix(), self.subsystem_bias()
-            D_red, H_red = self._reflected()
-            s = self.config.scale
-            return D_sub + s * (D_red - D_sub), H_sub + s * (H_red - H_sub)
-        return self.memoized("reflected terms", compute)
+            m = self.human_map(q, np.zeros(self.nv))
+            D_red = self._rows(m) @ self.full.mass_matrix(m.q) @ m.Phi
+            D_sub = self.subsystem_mass_matrix(q)
+            return D_sub + self.config.scale * (D_red - D_sub)
+        return self.memoized("reflected D", compute, q)
 
-    def mass_matrix(self) -> np.ndarray:
-        """D̄_aug(q̄) (read-only)."""
-        return self._terms()[0]
+    def bias(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """H̄_aug(q̄, q̄̇) = H̄ + s (rows (D c + H) − H̄) (read-only)."""
+        def compute():
+            m = self.human_map(q, v)
+            full = self.full
+            H_red = self._rows(m) @ (full.mass_matrix(m.q) @ m.c + full.bias(m.q, m.v))
+            H_sub = self.subsystem_bias(q, v)
+            return H_sub + self.config.scale * (H_red - H_sub)
+        return self.memoized("reflected H", compute, q, v)
 
-    def bias(self) -> np.ndarray:
-        """H̄_aug(q̄, q̄̇) (read-only)."""
-        return self._terms()[1]
-
-    def subsystem_mass_matrix(self) -> np.ndarray:
+    def subsystem_mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """D̄ of the prosthesis alone (eq. 4)."""
-        return super().mass_matrix()
+        return super().mass_matrix(q)
 
-    def subsystem_bias(self) -> np.ndarray:
+    def subsystem_bias(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """H̄ of the prosthesis alone (eq. 4)."""
-        return super().bias()
+        return super().bias(q, v)

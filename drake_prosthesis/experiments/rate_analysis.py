@@ -41,10 +41,11 @@ from drake_prosthesis.control.reflected_inertia import ReflectedHumanModel, Refl
 from drake_prosthesis.gait.gait_file import DomainGait
 from drake_prosthesis.gait.outputs import output_terms
 from drake_prosthesis.models.generation import model_path
+from drake_prosthesis.models.names import PS
 from drake_prosthesis.models.params import load_model_params
 from drake_prosthesis.plant.constraints import stack
-from drake_prosthesis.plant.dynamics import solve_constrained
-from drake_prosthesis.plant.hybrid_plant import PS, HumanProsthesisPlant
+from drake_prosthesis.plant.dynamics import solve_constrained, solve_kkt
+from drake_prosthesis.plant.hybrid_plant import HumanProsthesisPlant
 from drake_prosthesis.plant.planar_model import PlanarModel
 from drake_prosthesis.plant.subsystem import ProsthesisSubsystem, subsystem_state_from_full
 from drake_prosthesis.sim.diagram import build_diagram
@@ -69,8 +70,7 @@ class AuthoritySample:
 def knee_output_accel(sub: PlanarModel, gait: DomainGait, q: np.ndarray, v: np.ndarray,
                       vdot: np.ndarray) -> float:
     """ÿ_knee = J_y q̈̄ + J̇_y q̄̇ at a subsystem state."""
-    o = output_terms(sub, q, v, gait.outputs, gait.curves, gait.stance_foot, gait.theta_plus,
-                     gait.theta_minus)
+    o = output_terms(sub, q, v, gait)
     return float((o.J @ vdot + o.Jdot_v)[0])
 
 
@@ -79,7 +79,7 @@ def closed_loop_authority(plant: HumanProsthesisPlant, human: HumanController,
                           ) -> tuple[float, float]:
     """(a_react, a_held) of the full model at (q, v) in ps (both exact: q̈ is affine
     in the torques, and the human's law is affine in u_s)."""
-    anchor = plant.model.point_position(plant.feet[PS])
+    anchor = plant.model.point_position(q, plant.feet[PS])
     constraints = plant.constraints(PS, anchor)
     nu = len(plant.prosthesis_actuators)
 
@@ -98,15 +98,9 @@ def model_authority(sub: ProsthesisSubsystem, gait: DomainGait, q: np.ndarray,
                     v: np.ndarray) -> float:
     """a_m: ∂ÿ_knee/∂u_s of the QP's model (eq. 4-5, 𝓕 held) at a subsystem state."""
     m = sub.model
-    m.set_state(q, v)
     c = stack(m, sub.stance_constraints(), q, v)
-    k = c.J.shape[0]
-    kkt = np.block([[m.mass_matrix(), -c.J.T], [c.J, np.zeros((k, k))]])
-    rhs = np.concatenate([m.B[:, 0], np.zeros(k)])
-    qdd = np.linalg.solve(kkt, rhs)[:m.nv]
-    o = output_terms(m, q, v, gait.outputs, gait.curves, gait.stance_foot, gait.theta_plus,
-                     gait.theta_minus)
-    return float(o.J[0] @ qdd)
+    qdd, _ = solve_kkt(m.mass_matrix(q), c.J, m.B[:, 0], np.zeros(c.J.shape[0]))
+    return float(output_terms(m, q, v, gait).J[0] @ qdd)
 
 
 def human_lag_weights(period_s: float, human_rate_hz: float, delay_s: float,
@@ -196,7 +190,7 @@ class Timing:
 
 def timing_of(config: ScenarioConfig) -> Timing:
     """The ``Timing`` of a scenario."""
-    kernel = SENSOR_KERNELS["ideal" if config.sensors == "ideal" else "difference"]
+    kernel = SENSOR_KERNELS["ideal" if config.prosthesis.sensors == "ideal" else "difference"]
     return Timing(config.prosthesis.period_s, config.human.rate_hz,
                   config.human.delay_samples / config.human.rate_hz
                   if config.human.rate_hz > 0 else 0.0,
@@ -268,8 +262,7 @@ def authority_samples(config: ScenarioConfig, count: int = 12,
         q, v = logs["x"][i, :nq], logs["x"][i, nq:]
         react, held = closed_loop_authority(plant, human, sub, g, q, v)
         s = subsystem_state_from_full(plant.model, sub, q, v)
-        tau = output_terms(sub, s.q, s.v, g.outputs, g.curves, g.stance_foot, g.theta_plus,
-                           g.theta_minus).tau
+        tau = output_terms(sub, s.q, s.v, g).tau
         samples.append(AuthoritySample(tau, react, held, {
             name: model_authority(m, g, s.q, s.v) for name, m in models.items()}))
     return samples
@@ -343,12 +336,11 @@ VARIANT_LAWS = {"fest": "id-clf-qp-fest", "fest-ri": "id-clf-qp-fest-ri"}
 
 def grid_config(config: ScenarioConfig, rate_hz: float, human_rate_hz: float, delay_s: float,
                 variant: str, steps: int) -> ScenarioConfig:
-    """``config`` at one grid cell (the sensors' rate follows the controller's)."""
+    """``config`` at one grid cell (the prosthesis's one rate ``rate_hz``)."""
     law = VARIANT_LAWS[variant]
     return dc.replace(
         config, controller=law, steps=steps,
         human=dc.replace(config.human, rate_hz=human_rate_hz, delay_s=delay_s),
-        hardware=dc.replace(config.hardware, rate_hz=rate_hz),
         prosthesis=dc.replace(config.prosthesis, stance=law, rate_hz=rate_hz))
 
 

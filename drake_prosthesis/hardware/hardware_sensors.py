@@ -60,10 +60,9 @@ from drake_prosthesis.hardware.base_kinematics import (
 from drake_prosthesis.hardware.encoder import encoder_counts, joint_angle, joint_resolution
 from drake_prosthesis.hardware.faults import FaultConfig
 from drake_prosthesis.hardware.hardware_config import HardwareConfig
+from drake_prosthesis.models.names import PROSTHESIS_JOINTS, PS, SOCKET_FRAME
 from drake_prosthesis.models.params import ProsthesisParams
-from drake_prosthesis.plant.hybrid_plant import PS
 from drake_prosthesis.plant.planar_model import PlanarModel
-from drake_prosthesis.plant.subsystem import PROSTHESIS_JOINTS, SOCKET_FRAME
 
 #: Fraction of a period within which a time counts as the next tick.
 _TICK_TOLERANCE = 1e-6
@@ -96,21 +95,23 @@ class Sample:
 class HardwareSensors(LeafSystem):
     """Inputs ``x`` (plant state), ``domain``; outputs ``x_bar``, ``domain``, ``swing_phase``.
 
-    Periodic at ``config.rate_hz``; the outputs are held between ticks (see
-    the module docstring for what each is and when it is sampled).
+    Periodic every ``period_s`` (the prosthesis's one tick); the outputs are
+    held between ticks (see the module docstring for what each is and when it
+    is sampled).
     """
 
     def __init__(self, full: PlanarModel, sub: PlanarModel, gait: Gait, config: HardwareConfig,
-                 params: ProsthesisParams, faults: FaultConfig | None = None):
+                 params: ProsthesisParams, period_s: float,
+                 faults: FaultConfig | None = None):
         super().__init__()
-        config.validate("hardware.")
+        config.validate("prosthesis.hardware.")
         if config.base_pitch_from == "flat-foot" and not sub.has_joint("prosthesis_ankle"):
-            raise UserError("hardware.base_pitch_from 'flat-foot' needs an ankle joint; this "
-                            "prosthesis model has none (use 'imu')")
+            raise UserError("prosthesis.hardware.base_pitch_from 'flat-foot' needs an ankle "
+                            "joint; this prosthesis model has none (use 'imu')")
         self.full, self.sub, self.config = full, sub, config
         self.faults = faults or FaultConfig()
         self.pns = gait.domain("pns")
-        self.period = config.period_s
+        self.period = period_s
         self.joints = [j for j in PROSTHESIS_JOINTS if sub.has_joint(j)]
         self._q_idx = [full.q_index(j) for j in self.joints]
         self._v_idx = [full.v_index(j) for j in self.joints]
@@ -218,7 +219,7 @@ class HardwareSensors(LeafSystem):
         t = context.get_time()
         x = self.x_port.Eval(context)
         q, v = x[:self.full.nq], x[self.full.nq:]
-        noise = self.noise(round(t * cfg.rate_hz))
+        noise = self.noise(round(t / self.period))
 
         counts, read_t, angles, joint_v = self._read_encoders(
             t, q[self._q_idx] + noise[:nj], v[self._v_idx], last)
@@ -226,16 +227,17 @@ class HardwareSensors(LeafSystem):
         # Foot switch: the oldest of the last (delay + 1) samples.
         plant_domain = int(round(self.domain_port.Eval(context)[0]))
         history = last.switch if last is not None else ()
-        switch = (*history, plant_domain)[-(cfg.foot_switch_delay_ticks + 1):]
+        switch = (*history, plant_domain)[-(cfg.foot_switch_delay_ticks(self.period) + 1):]
         domain = switch[0]
 
         # IMU on the socket, and the swing phase from the full state (see above).
-        self.full.set_state(q, v)
-        pitch = self.full.frame_pitch(SOCKET_FRAME) + noise[nj]
-        pitch_rate = float(self.full.frame_twist_jacobian(SOCKET_FRAME)[2] @ v) + noise[nj + 1]
+        pitch = self.full.frame_pitch(q, SOCKET_FRAME) + noise[nj]
+        pitch_rate = (float(self.full.frame_twist_jacobian(q, SOCKET_FRAME)[2] @ v)
+                      + noise[nj + 1])
         if self.faults.active("imu-nan", t, self.period):
             pitch = pitch_rate = np.nan
-        p = phase(self.full, self.pns.stance_foot, self.pns.theta_plus, self.pns.theta_minus, v)
+        p = phase(self.full, q, v, self.pns.stance_foot, self.pns.theta_plus,
+                  self.pns.theta_minus)
 
         x_bar, held = self._base_state(domain, angles, joint_v, pitch, pitch_rate, last)
         return Sample(t=t, counts=counts, read_t=read_t, joint_velocity=joint_v, switch=switch,
