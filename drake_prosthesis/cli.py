@@ -6,6 +6,7 @@
     drake-prosthesis gait [--data FILE] [--out FILE] [--plot FILE]
     drake-prosthesis figures [--scenario NAME] [--log-dir DIR] [--out DIR] [--steps N]
     drake-prosthesis robustness [--scenario paper-hardware] [--steps 20] [--out DIR]
+    drake-prosthesis rate-analysis [--scenario paper-sim] [--measure] [--steps 4] [--out FILE]
     drake-prosthesis sweep SPEC.yaml [--workers N | --scheduler ADDRESS] [--resume] [--out DIR]
     drake-prosthesis sweep-report RESULTS [--out DIR]
 
@@ -48,6 +49,8 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--scenario", default="paper-sim")
     c.add_argument("--steps", type=int, default=None)
     c.add_argument("--out", type=Path, default=Path("out/compare"))
+    c.add_argument("--rate-hz", type=float, default=None,
+                   help="also run id-clf-qp-fest at this rate (the paper's condition)")
     c.add_argument("--no-progress", action="store_true")
 
     d = sub.add_parser("diagram", help="write the scenario's block diagram (DOT, SVG)")
@@ -66,6 +69,11 @@ def _parser() -> argparse.ArgumentParser:
     from drake_prosthesis.experiments.robustness import add_arguments as add_robustness_arguments
     add_robustness_arguments(sub.add_parser(
         "robustness", help="stance controllers under model error, a push and sensor noise"))
+
+    from drake_prosthesis.experiments.rate_command import add_arguments as add_rate_arguments
+    add_rate_arguments(sub.add_parser(
+        "rate-analysis", help="the estimated-force QP's contraction factor per rate and "
+                              "human timing, predicted (and measured)"))
 
     from drake_prosthesis.gait_design.command import add_arguments as add_gait_arguments
     add_gait_arguments(sub.add_parser(
@@ -141,7 +149,7 @@ def _compare(args) -> int:
     from drake_prosthesis.experiments.compare import format_claims, format_table, run_compare
 
     results, claims = run_compare(args.scenario, args.out / args.scenario, args.steps,
-                                  progress=not args.no_progress)
+                                  progress=not args.no_progress, rate_hz=args.rate_hz)
     print(format_table({k: r.summary for k, r in results.items()}))
     print()
     print(format_claims(claims))
@@ -167,6 +175,11 @@ def _robustness(args) -> int:
     return run(args)
 
 
+def _rate_analysis(args) -> int:
+    from drake_prosthesis.experiments.rate_command import run
+    return run(args)
+
+
 def _sweep(args) -> int:
     from drake_prosthesis.study.command import run
 
@@ -180,7 +193,8 @@ def _sweep_report(args) -> int:
 
 
 COMMANDS = {"simulate": _simulate, "compare": _compare, "models": _models, "diagram": _diagram,
-            "gait": _gait, "figures": _figures, "robustness": _robustness, "sweep": _sweep,
+            "gait": _gait, "figures": _figures, "robustness": _robustness,
+            "rate-analysis": _rate_analysis, "sweep": _sweep,
             "sweep-report": _sweep_report}
 
 

@@ -25,6 +25,7 @@ from typing import NamedTuple
 
 import numpy as np
 from pydrake.solvers import (
+    ClarabelSolver,
     LinearConstraint,
     LinearEqualityConstraint,
     MathematicalProgram,
@@ -43,6 +44,9 @@ OSQP_SOLVED = 1  # OSQP's status_val for "solved" ("solved inaccurate" also repo
 #: Status of a tick whose coefficients are not finite (a NaN force or state):
 #: not handed to OSQP (Drake refuses non-finite coefficients), not solved.
 NOT_FINITE = -100
+#: Status of a tick OSQP did not solve and the interior-point fallback did
+#: (``QPWeights.fallback_solver``): solved.
+FALLBACK_SOLVED = 101
 
 
 @dc.dataclass
@@ -60,9 +64,16 @@ class QPWeights:
     #: the prosthesis's) the unscaled rows stop it ~3 % short in u_s.
     scale_dynamics: bool = False
     #: OSQP's adaptive_rho_interval (0: its default, which picks the interval from
-    #: the setup time, not deterministic). With the human in the model a fixed 10
-    #: converges where the default hits max_iter near an active CLF constraint.
+    #: the setup time, not deterministic) and its initial ADMM step ρ_ADMM (0: its
+    #: default, 0.1). With the human in the model, near an active CLF constraint,
+    #: the defaults hit max_iter on about 1 tick in 1000; 50 and 1e-3 solved all
+    #: 14 such ticks of two 20-step runs, in at most 6 ms.
     adaptive_rho_interval: int = 0
+    admm_rho: float = 0.0
+    #: When OSQP does not solve a tick, solve the same program with Clarabel (an
+    #: interior-point method: slower to set up, not troubled by the conditioning
+    #: that stalls ADMM); such a tick reports ``FALLBACK_SOLVED``.
+    fallback_solver: bool = False
 
 
 class QPSizes(NamedTuple):
@@ -101,7 +112,8 @@ class QPResult:
 
     @property
     def success(self) -> bool:
-        return self.status == OSQP_SOLVED and bool(np.all(np.isfinite(self.u)))
+        return (self.status in (OSQP_SOLVED, FALLBACK_SOLVED)
+                and bool(np.all(np.isfinite(self.u))))
 
 
 @dc.dataclass
@@ -161,6 +173,7 @@ class IDCLFQP:
         self.evaluators = QPEvaluators(cost.evaluator(), dynamics.evaluator(),
                                        clf_row.evaluator())
         self.solver = OsqpSolver()
+        self.fallback = ClarabelSolver() if self.weights.fallback_solver else None
         self.options = SolverOptions()
         for key, value in (("eps_abs", 1e-7), ("eps_rel", 1e-7),
                            ("max_iter", self.weights.max_iter),
@@ -169,6 +182,8 @@ class IDCLFQP:
         if self.weights.adaptive_rho_interval:
             self.options.SetOption(OsqpSolver.id(), "adaptive_rho_interval",
                                    self.weights.adaptive_rho_interval)
+        if self.weights.admm_rho:
+            self.options.SetOption(OsqpSolver.id(), "rho", self.weights.admm_rho)
         self._last_x: np.ndarray | None = None
         # Constant blocks of the matrices, filled in place each tick.
         self._Q = np.zeros((n, n))
@@ -247,9 +262,14 @@ class IDCLFQP:
         result = self.solver.Solve(prog, guess, self.options)
         solve_time = time.perf_counter() - t0
         status = int(result.get_solver_details().status_val)
+        if status != OSQP_SOLVED and self.fallback is not None:
+            second = self.fallback.Solve(prog, None, None)
+            if second.is_success():
+                result, status = second, FALLBACK_SOLVED
+            solve_time = time.perf_counter() - t0
         x = result.get_x_val()  # Υ is the program's whole decision vector, in order
         if self.weights.warm_start:
-            solved = status == OSQP_SOLVED and np.all(np.isfinite(x))
+            solved = status in (OSQP_SOLVED, FALLBACK_SOLVED) and np.all(np.isfinite(x))
             self._last_x = x.copy() if solved else None
         qdd, u = x[:nv], x[nv:nv + nu]
         lam, delta = x[nv + nu:nv + nu + nh], float(x[-1])

@@ -15,8 +15,10 @@ estimator's 𝓕^avg, and — only where a law asks for the exact F_f of eq. 3
 exact``) — the F_f oracle's. Which it needs it declares (``force_source``:
 ``FORCE_SOURCES``); the Prosthesis diagram wires the F_f input only then.
 
-A QP that fails (or is only "solved inaccurate") never reaches the motor:
-that tick falls back to the PD law and is counted. Every torque is clipped
+A QP that OSQP does not solve is solved again with Clarabel
+(``qp_fallback_solver``); one that still fails (or is only "solved
+inaccurate") never reaches the motor: that tick falls back to the PD law
+and is counted. Every torque is clipped
 to the motor limits (``hardware.motor.saturate``). Faults (``faults``): a
 measurement that is not finite (a NaN reading) holds the last torque for
 up to ``fault_hold_s``, then commands zero torque (a passive knee) until
@@ -66,7 +68,7 @@ STANCE_FORCE = {"pd": "none", "id-clf-qp": "none", "id-clf-qp-ff": "oracle",
 STANCE_TERM = {"id-clf-qp": "none", "id-clf-qp-ff": "exact", "id-clf-qp-fest": "estimate",
                "id-clf-qp-fest-ri": "estimate"}
 #: OSQP settings of the -fest-ri QP, whose model carries the human (``QPWeights``).
-REFLECTED_QP = {"scale_dynamics": True, "adaptive_rho_interval": 10}
+REFLECTED_QP = {"scale_dynamics": True, "adaptive_rho_interval": 50, "admm_rho": 1e-3}
 #: The force of each ``swing_force`` setting of the swing feedback linearization.
 SWING_FORCE = {"exact": "oracle", "estimate": "estimator", "none": "none"}
 
@@ -145,6 +147,9 @@ class ProsthesisControlConfig:
     qp_max_iter: int = 20000
     #: Start each tick's OSQP solve from the last tick's solution.
     qp_warm_start: bool = False
+    #: A tick OSQP does not solve is solved again with Clarabel (interior point)
+    #: before it counts as a QP failure (``QPWeights.fallback_solver``).
+    qp_fallback_solver: bool = True
     #: PD gains on the knee (Nm/rad, Nm s/rad): the stance baseline and fallback.
     #: Stiff enough to carry body weight on a bent knee (softer gains buckle it).
     pd_kp: float = 3000.0
@@ -231,7 +236,7 @@ class ProsthesisController(LeafSystem):
         self._q_idx = [self.model.q_index(j) for j in self.joints]
         self.clf = stance_clf(config, len(self.joints))
         weights = QPWeights(config.qp_sigma, config.qp_rho, config.qp_max_iter,
-                            config.qp_warm_start)
+                            config.qp_warm_start, fallback_solver=config.qp_fallback_solver)
         if config.stance == "id-clf-qp-fest-ri":
             weights = dc.replace(weights, **REFLECTED_QP)
         self.qp = IDCLFQP(stance_subsystem or subsystem, self.clf, self.u_max, weights)

@@ -45,7 +45,6 @@ Forms (``ReflectedInertiaConfig.form``):
 ``scale`` s multiplies the human's part (1 = the subject's own inertia).
 """
 
-from __future__ import annotations
 
 import dataclasses as dc
 import math

@@ -2,6 +2,12 @@
 
 Runs each stance law of a scenario, then writes a table of their summaries,
 the paper's claims as measured numbers with pass/fail, and the figures.
+
+The estimated-force claims are made for each estimated-force variant: the
+paper's id-clf-qp-fest, the beyond-paper id-clf-qp-fest-ri (the human's
+inertia reflected at the socket) and, with ``rate_hz``, id-clf-qp-fest run
+at that rate ("the paper's condition": a high enough frequency, §III-B;
+``rate-analysis`` says which).
 """
 
 from __future__ import annotations
@@ -18,11 +24,17 @@ from drake_prosthesis.control.prosthesis_controller import diagnostic
 from drake_prosthesis.sim.scenarios import load_scenario
 from drake_prosthesis.sim.simulation import SimulationResult, simulate
 
-VARIANTS = {"paper-sim": ("pd", "id-clf-qp", "id-clf-qp-ff", "id-clf-qp-fest"),
-            "paper-hardware": ("pd", "id-clf-qp", "id-clf-qp-fest")}
-TABLE_KEYS = ("steps_completed", "fell", "rms_stance_knee_deg", "torque_effort",
+VARIANTS = {"paper-sim": ("pd", "id-clf-qp", "id-clf-qp-ff", "id-clf-qp-fest",
+                          "id-clf-qp-fest-ri"),
+            "paper-hardware": ("pd", "id-clf-qp", "id-clf-qp-fest", "id-clf-qp-fest-ri")}
+#: The estimated-force variants the claims are made for.
+ESTIMATED = ("id-clf-qp-fest", "id-clf-qp-fest-ri")
+#: The name of id-clf-qp-fest run at ``rate_hz`` (the paper's condition).
+PAPER_CONDITION = "id-clf-qp-fest@{rate:g}Hz"
+TABLE_KEYS = ("human_timing", "steps_completed", "fell", "rms_stance_knee_deg", "torque_effort",
               "clf_condition_met_fraction", "relaxation_max", "qp_failures",
               "qp_solve_us_median", "torque_limit_violations", "force_estimate_nrmse",
+              "force_estimate_nrmse_same_tick",
               "clf_closed_loop_met_fraction", "stance_recovery_fraction_max", "real_time_factor")
 
 
@@ -46,64 +58,73 @@ def stance_torque_difference(a: SimulationResult, b: SimulationResult) -> float:
     return float(np.sqrt(np.mean(diff**2)) / np.sqrt(np.mean(ua[:n][both] ** 2)))
 
 
-def paper_sim_claims(results: dict[str, SimulationResult], steps: int) -> list[Claim]:
-    """The paper's simulation claims (§IV), as in the issue's "Must hold"."""
-    s = {k: r.summary for k, r in results.items()}
-    ff, fest, blind = s["id-clf-qp-ff"], s["id-clf-qp-fest"], s["id-clf-qp"]
+def estimated_variants(results: dict) -> list[str]:
+    """The estimated-force variants among ``results``, in run order."""
+    return [k for k in results if k in ESTIMATED or k.startswith("id-clf-qp-fest@")]
 
-    def walked(x):
-        return x["steps_completed"] >= steps and not x["fell"]
 
-    ratio = (blind["rms_stance_knee_deg"] / fest["rms_stance_knee_deg"]
-             if fest["rms_stance_knee_deg"] > 0 else math.inf)
-    diff = stance_torque_difference(results["id-clf-qp-ff"], results["id-clf-qp-fest"])
-    claims = [
-        Claim(f"id-clf-qp-ff walks {steps} steps", ff["steps_completed"], walked(ff)),
-        Claim(f"id-clf-qp-fest walks {steps} steps", fest["steps_completed"], walked(fest)),
-        Claim("id-clf-qp-ff rms_stance_knee_deg <= 0.5", ff["rms_stance_knee_deg"],
-              ff["rms_stance_knee_deg"] <= 0.5),
-        Claim("id-clf-qp-fest rms_stance_knee_deg <= 1.0", fest["rms_stance_knee_deg"],
-              fest["rms_stance_knee_deg"] <= 1.0),
-        Claim("id-clf-qp tracks >= 5x worse than -fest, or falls", ratio,
-              blind["fell"] or ratio >= 5.0),
-        Claim("stance torques of -ff and -fest differ <= 5% RMS", diff, diff <= 0.05),
-        Claim("force_estimate_nrmse <= 0.05", fest.get("force_estimate_nrmse"),
-              (fest.get("force_estimate_nrmse") or math.inf) <= 0.05),
+def _walked(x: dict, steps: int) -> bool:
+    return x["steps_completed"] >= steps and not x["fell"]
+
+
+def _qp_claims(name: str, x: dict, clf_fraction: float) -> list[Claim]:
+    return [
+        Claim(f"{name} clf_condition_met_fraction >= {clf_fraction:g}",
+              x["clf_condition_met_fraction"],
+              (x["clf_condition_met_fraction"] or 0) >= clf_fraction),
+        Claim(f"{name} qp_failures == 0", x["qp_failures"], x["qp_failures"] == 0),
+        Claim(f"{name} torque_limit_violations == 0", x["torque_limit_violations"],
+              x["torque_limit_violations"] == 0),
     ]
-    for name in ("id-clf-qp-ff", "id-clf-qp-fest"):
+
+
+def paper_sim_claims(results: dict[str, SimulationResult], steps: int) -> list[Claim]:
+    """The paper's simulation claims (§IV), for -ff and each estimated-force variant."""
+    s = {k: r.summary for k, r in results.items()}
+    ff, blind = s["id-clf-qp-ff"], s["id-clf-qp"]
+    claims = [Claim(f"id-clf-qp-ff walks {steps} steps", ff["steps_completed"],
+                    _walked(ff, steps)),
+              Claim("id-clf-qp-ff rms_stance_knee_deg <= 0.5", ff["rms_stance_knee_deg"],
+                    ff["rms_stance_knee_deg"] <= 0.5),
+              *_qp_claims("id-clf-qp-ff", ff, 0.95)]
+    for name in estimated_variants(s):
         x = s[name]
+        ratio = (blind["rms_stance_knee_deg"] / x["rms_stance_knee_deg"]
+                 if x["rms_stance_knee_deg"] > 0 else math.inf)
+        diff = stance_torque_difference(results["id-clf-qp-ff"], results[name])
+        nrmse = x.get("force_estimate_nrmse")
         claims += [
-            Claim(f"{name} clf_condition_met_fraction >= 0.95",
-                  x["clf_condition_met_fraction"], (x["clf_condition_met_fraction"] or 0) >= 0.95),
-            Claim(f"{name} qp_failures == 0", x["qp_failures"], x["qp_failures"] == 0),
-            Claim(f"{name} torque_limit_violations == 0", x["torque_limit_violations"],
-                  x["torque_limit_violations"] == 0),
-        ]
+            Claim(f"{name} walks {steps} steps", x["steps_completed"], _walked(x, steps)),
+            Claim(f"{name} rms_stance_knee_deg <= 1.0", x["rms_stance_knee_deg"],
+                  x["rms_stance_knee_deg"] <= 1.0),
+            Claim(f"id-clf-qp tracks >= 5x worse than {name}, or falls", ratio,
+                  blind["fell"] or ratio >= 5.0),
+            Claim(f"stance torques of -ff and {name} differ <= 5% RMS", diff, diff <= 0.05),
+            Claim(f"{name} force_estimate_nrmse <= 0.05", nrmse, (nrmse or math.inf) <= 0.05),
+            *_qp_claims(name, x, 0.95)]
     return claims
 
 
 def paper_hardware_claims(results: dict[str, SimulationResult], steps: int) -> list[Claim]:
-    """The paper's experimental claims (§V), as in issue 5's "Must hold"."""
+    """The paper's experimental claims (§V), as in issue 5's "Must hold", for each
+    estimated-force variant."""
     s = {k: r.summary for k, r in results.items()}
-    fest = s["id-clf-qp-fest"]
-    rms = fest["rms_stance_knee_deg"]
-    claims = [Claim(f"id-clf-qp-fest walks {steps} steps", fest["steps_completed"],
-                    fest["steps_completed"] >= steps and not fest["fell"])]
-    for other in ("pd", "id-clf-qp"):
-        ratio = s[other]["rms_stance_knee_deg"] / rms if rms > 0 else math.inf
-        claims.append(Claim(f"id-clf-qp-fest tracks better than {other} (rms ratio)", ratio,
-                            ratio > 1.0))
-    recovery = fest.get("stance_recovery_fraction_max")
-    claims += [
-        Claim("id-clf-qp-fest knee error < 1 deg within this fraction of every stance "
-              "that starts off the trajectory", recovery,
-              recovery is not None and recovery < 1.0 and fest["steps_completed"] >= steps),
-        Claim("id-clf-qp-fest clf_condition_met_fraction >= 0.9",
-              fest["clf_condition_met_fraction"], (fest["clf_condition_met_fraction"] or 0) >= 0.9),
-        Claim("id-clf-qp-fest torque_limit_violations == 0", fest["torque_limit_violations"],
-              fest["torque_limit_violations"] == 0),
-        Claim("id-clf-qp-fest qp_failures == 0", fest["qp_failures"], fest["qp_failures"] == 0),
-    ]
+    claims = []
+    for name in estimated_variants(s):
+        x = s[name]
+        rms = x["rms_stance_knee_deg"]
+        claims.append(Claim(f"{name} walks {steps} steps", x["steps_completed"],
+                            _walked(x, steps)))
+        for other in ("pd", "id-clf-qp"):
+            ratio = s[other]["rms_stance_knee_deg"] / rms if rms > 0 else math.inf
+            claims.append(Claim(f"{name} tracks better than {other} (rms ratio)", ratio,
+                                ratio > 1.0 and _walked(x, steps)))
+        recovery = x.get("stance_recovery_fraction_max")
+        claims += [
+            Claim(f"{name} knee error < 1 deg within this fraction of every stance "
+                  "that starts off the trajectory", recovery,
+                  recovery is not None and recovery < 1.0 and _walked(x, steps)),
+            *_qp_claims(name, x, 0.9)]
     return claims
 
 
@@ -132,8 +153,10 @@ def format_claims(claims: list[Claim]) -> str:
 
 
 def run_compare(scenario: str, out_dir: Path, steps: int | None = None,
-                progress: bool = True) -> tuple[dict[str, SimulationResult], list[Claim]]:
-    """Runs every variant of ``scenario``; writes table, claims, logs and figures."""
+                progress: bool = True, rate_hz: float | None = None
+                ) -> tuple[dict[str, SimulationResult], list[Claim]]:
+    """Runs every variant of ``scenario`` (and -fest at ``rate_hz``); writes table,
+    claims, logs and figures."""
     from tqdm import tqdm
 
     # matplotlib (heavy) is loaded only when figures are drawn, not by the CLI parser.
@@ -141,9 +164,14 @@ def run_compare(scenario: str, out_dir: Path, steps: int | None = None,
 
     if scenario not in VARIANTS:
         raise UserError(f"compare knows scenarios {', '.join(VARIANTS)}, not '{scenario}'")
+    runs = {name: load_scenario(scenario, controller=name, steps=steps)
+            for name in VARIANTS[scenario]}
+    if rate_hz is not None:
+        config = load_scenario(scenario, controller="id-clf-qp-fest", steps=steps)
+        config.prosthesis.rate_hz = rate_hz
+        runs[PAPER_CONDITION.format(rate=rate_hz)] = config
     results = {}
-    for name in tqdm(VARIANTS[scenario], desc=f"compare {scenario}", disable=not progress):
-        config = load_scenario(scenario, controller=name, steps=steps)
+    for name, config in tqdm(runs.items(), desc=f"compare {scenario}", disable=not progress):
         results[name] = simulate(config)
         write_npz(out_dir / f"{name}.npz", results[name].logs)
         write_json(out_dir / f"{name}.json", results[name].summary)

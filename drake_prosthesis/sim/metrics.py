@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 
+from drake_prosthesis.control.id_clf_qp import FALLBACK_SOLVED
 from drake_prosthesis.control.prosthesis_controller import UNMEASURED_FLAGS, diagnostic
 from drake_prosthesis.plant.hybrid_plant import PNS, PS
 
@@ -127,6 +128,7 @@ def controller_metrics(logs: dict[str, np.ndarray], steps: int, u_max: np.ndarra
         "relaxation_max": float(diagnostic(diag, "delta")[solved].max()) if solved.any() else 0.0,
         "qp_solves": int(solved.sum() + diagnostic(diag, "qp_failed").sum()),
         "qp_failures": int(diagnostic(diag, "qp_failed").sum()),
+        "qp_fallback_solver_ticks": int(np.sum(diagnostic(diag, "qp_status") == FALLBACK_SOLVED)),
         "qp_solve_us_median": float(np.median(solve_us)) if len(solve_us) else None,
         "fallback_ticks": int(diagnostic(diag, "fallback").sum()),
         "torque_limit_violations": int(np.sum(np.abs(u_raw) > u_max[0] * (1 + 1e-6))
