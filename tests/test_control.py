@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from conftest import random_state
+from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.control.human_controller import HumanControlConfig, HumanController
 from drake_prosthesis.control.id_clf_qp import IDCLFQP, QPWeights
 from drake_prosthesis.control.res_clf import RESCLF
@@ -109,3 +110,30 @@ def test_human_feedback_linearization_gives_the_commanded_output_acceleration(fu
         out = output_terms(full_sim, q, v, g)
         nu = -400.0 * out.y - 40.0 * out.y_dot
         assert np.allclose(out.J @ sol.vdot + out.Jdot_v, nu, atol=1e-6)
+
+
+def test_human_delay_line_acts_on_the_sample_seen_delay_s_earlier(full_sim):
+    """human.delay_s: the held law at tick k is the law on the inputs of tick k − d."""
+    plant = HumanProsthesisPlant(full_sim)
+    gait = load_gait()
+    config = HumanControlConfig(rate_hz=1000.0, delay_s=0.003)
+    assert config.delay_samples == 3 and config.describe() == "held at 1000 Hz, 3 ms delay"
+    human = HumanController(PlanarModel(full_sim.urdf), plant.constraints_per_domain(), gait,
+                            config)
+    context = human.CreateDefaultContext()
+    samples = [random_state(full_sim, seed) for seed in range(6)]
+    for k, (q, v) in enumerate(samples):
+        context.SetTime(k * 1e-3)
+        human.GetInputPort("x").FixValue(context, np.concatenate([q, v]))
+        human.GetInputPort("u_s").FixValue(context, [10.0 * k])
+        human.GetInputPort("domain").FixValue(context, [PS])
+        human._update(context, context.get_mutable_state())
+        q_seen, v_seen = samples[max(k - 3, 0)]
+        expected = human.torque(q_seen, v_seen, np.array([10.0 * max(k - 3, 0)]), PS)[0]
+        assert human.GetOutputPort("u_r").Eval(context) == pytest.approx(expected)
+
+
+@pytest.mark.parametrize("rate, delay", [(0.0, 0.01), (1000.0, -0.01), (1000.0, float("nan"))])
+def test_human_delay_needs_a_sampled_human_and_a_finite_delay(rate, delay):
+    with pytest.raises(UserError):
+        HumanControlConfig(rate_hz=rate, delay_s=delay).validate("human.")

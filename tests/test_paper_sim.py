@@ -4,7 +4,9 @@ One run per controller variant over 20 consecutive steps, shared by the
 tests (module fixture). The claims that hold in this reproduction are tests;
 the ID-CLF-QP+F_est claims do not hold at 1 kHz (see
 ``test_fixed_force_model_overestimates_torque_authority``) and are reported
-as FAIL rows of the compare table instead.
+as FAIL rows of the compare table instead. ID-CLF-QP+F_est with the human's
+inertia reflected at the socket (id-clf-qp-fest-ri, beyond the paper, the
+scenario's default) walks at 1 kHz.
 """
 
 from __future__ import annotations
@@ -88,3 +90,25 @@ def test_summary_keys_are_stable(runs):
                 "torque_limit_violations", "force_estimate_nrmse"):
         assert key in s
     assert not math.isnan(s["rms_tracking_deg"]["left_hip"])
+
+
+def test_paper_sim_defaults_to_the_estimated_force_controller_that_walks_with_a_continuous_human():
+    config = load_scenario("paper-sim")
+    assert config.controller == config.prosthesis.stance == "id-clf-qp-fest-ri"
+    assert config.human.rate_hz == 0.0 and config.human.describe() == "continuous"
+    hardware = load_scenario("paper-hardware")
+    assert hardware.controller == "id-clf-qp-fest-ri"
+    assert hardware.prosthesis.reflected_inertia.form == "lumped"
+
+
+def test_reflected_inertia_controller_walks_at_1khz(runs):
+    """Issue 14's must-hold at 1 kHz, ideal sensors, N = 1, continuous human (the
+    force NRMSE of the paper's comparison, a tick behind, is not among them: the
+    torque's own step between ticks dominates it; the same-tick NRMSE is)."""
+    s = runs["id-clf-qp-fest-ri"].summary
+    assert s["human_timing"] == "continuous"
+    assert not s["fell"] and s["steps_completed"] >= STEPS
+    assert s["rms_stance_knee_deg"] <= 0.5
+    assert s["clf_condition_met_fraction"] >= 0.95
+    assert s["qp_failures"] == 0 and s["torque_limit_violations"] == 0
+    assert s["force_estimate_nrmse_same_tick"] <= 0.1
