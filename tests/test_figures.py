@@ -9,6 +9,7 @@ from the logs that run saved (``--log-dir``).
 from __future__ import annotations
 
 import argparse
+import re
 
 import pytest
 
@@ -19,9 +20,9 @@ from drake_prosthesis.experiments.figures_command import load_results, paper_fig
 #: Stem → axes: Fig. 3's four outputs, Fig. 4b's four force components, Fig. 5
 #: against time: one panel per controller but -ff, Fig. 6: V̇ and the torque.
 EXPECTED_AXES = {"fig3_gait_fit": 4, "fig4a_stance_knee_torque": 1, "fig4b_force_estimate": 4,
-                 "fig5_knee_tracking": 1, "fig5_hardware_knee_tracking": 3,
+                 "fig5_knee_tracking": 1, "fig5_hardware_knee_tracking": 4,
                  "fig6_clf_condition": 2}
-CONTROLLERS = ("pd", "id-clf-qp", "id-clf-qp-ff", "id-clf-qp-fest")
+CONTROLLERS = ("pd", "id-clf-qp", "id-clf-qp-ff", "id-clf-qp-fest", "id-clf-qp-fest-ri")
 
 
 @pytest.fixture(scope="module")
@@ -72,7 +73,7 @@ def test_figures_from_saved_logs_match_the_runs(made, tmp_path, quick_gait, caps
     for stem in EXPECTED_AXES:
         assert (again / f"{stem}.png").stat().st_size > 0 and (again / f"{stem}.pdf").exists()
         assert stem in printed
-    assert "id-clf-qp-ff    2 steps" in printed
+    assert re.search(r"id-clf-qp-ff +2 steps", printed)
 
 
 def test_figures_without_logs_is_a_one_line_error(tmp_path, capsys):

@@ -64,7 +64,7 @@ def test_fixed_force_model_overestimates_torque_authority(runs):
 
 def test_failed_qp_falls_back_to_pd_with_finite_limited_torque(tmp_path):
     cfg = tmp_path / "c.yaml"
-    cfg.write_text("prosthesis: {qp_max_iter: 1}\nsteps: 1\n")
+    cfg.write_text("prosthesis: {qp_max_iter: 1, qp_fallback_solver: false}\nsteps: 1\n")
     s = simulate(load_scenario("paper-sim", cfg, controller="id-clf-qp-ff"))
     assert s.summary["qp_failures"] > 0
     u = s.logs["u_s"][:, 0]
