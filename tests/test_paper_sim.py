@@ -4,7 +4,9 @@ One run per controller variant over 20 consecutive steps, shared by the
 tests (module fixture). The claims that hold in this reproduction are tests;
 the ID-CLF-QP+F_est claims do not hold at 1 kHz (see
 ``test_fixed_force_model_overestimates_torque_authority``) and are reported
-as FAIL rows of the compare table instead.
+as FAIL rows of the compare table instead. ID-CLF-QP+F_est with the human's
+inertia reflected at the socket (id-clf-qp-fest-ri, beyond the paper, the
+scenario's default) walks at 1 kHz.
 """
 
 from __future__ import annotations
@@ -62,7 +64,7 @@ def test_fixed_force_model_overestimates_torque_authority(runs):
 
 def test_failed_qp_falls_back_to_pd_with_finite_limited_torque(tmp_path):
     cfg = tmp_path / "c.yaml"
-    cfg.write_text("prosthesis: {qp_max_iter: 1}\nsteps: 1\n")
+    cfg.write_text("prosthesis: {qp_max_iter: 1, qp_fallback_solver: false}\nsteps: 1\n")
     s = simulate(load_scenario("paper-sim", cfg, controller="id-clf-qp-ff"))
     assert s.summary["qp_failures"] > 0
     u = s.logs["u_s"][:, 0]
@@ -98,3 +100,25 @@ def test_measured_clf_decrease_tells_walking_from_falling(runs):
     ff, blind = runs["id-clf-qp-ff"].summary, runs["id-clf-qp"].summary
     assert ff["clf_closed_loop_met_fraction"] >= 0.5
     assert blind["clf_closed_loop_met_fraction"] <= 0.1
+
+
+def test_paper_sim_defaults_to_the_estimated_force_controller_that_walks_with_a_continuous_human():
+    config = load_scenario("paper-sim")
+    assert config.controller == config.prosthesis.stance == "id-clf-qp-fest-ri"
+    assert config.human.rate_hz == 0.0 and config.human.describe() == "continuous"
+    hardware = load_scenario("paper-hardware")
+    assert hardware.controller == "id-clf-qp-fest-ri"
+    assert hardware.prosthesis.reflected_inertia.form == "lumped"
+
+
+def test_reflected_inertia_controller_walks_at_1khz(runs):
+    """Issue 14's must-hold at 1 kHz, ideal sensors, N = 1, continuous human (the
+    force NRMSE of the paper's comparison, a tick behind, is not among them: the
+    torque's own step between ticks dominates it; the same-tick NRMSE is)."""
+    s = runs["id-clf-qp-fest-ri"].summary
+    assert s["human_timing"] == "continuous"
+    assert not s["fell"] and s["steps_completed"] >= STEPS
+    assert s["rms_stance_knee_deg"] <= 0.5
+    assert s["clf_condition_met_fraction"] >= 0.95
+    assert s["qp_failures"] == 0 and s["torque_limit_violations"] == 0
+    assert s["force_estimate_nrmse_same_tick"] <= 0.1

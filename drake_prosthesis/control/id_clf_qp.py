@@ -27,6 +27,7 @@ from typing import NamedTuple
 
 import numpy as np
 from pydrake.solvers import (
+    ClarabelSolver,
     LinearConstraint,
     LinearEqualityConstraint,
     MathematicalProgram,
@@ -45,6 +46,9 @@ OSQP_SOLVED = 1  # OSQP's status_val for "solved" ("solved inaccurate" also repo
 #: Status of a tick whose coefficients are not finite (a NaN force or state):
 #: not handed to OSQP (Drake refuses non-finite coefficients), not solved.
 NOT_FINITE = -100
+#: Status of a tick OSQP did not solve and the interior-point fallback did
+#: (``QPWeights.fallback_solver``): solved.
+FALLBACK_SOLVED = 101
 
 
 @dc.dataclass
@@ -54,6 +58,24 @@ class QPWeights:
     sigma: float = 1e-7
     rho: float = 1e4
     max_iter: int = 20000
+    #: Start OSQP from the last tick's solution (otherwise from its default).
+    warm_start: bool = False
+    #: Divide each row of the dynamics equality by its largest coefficient before
+    #: OSQP sees it (the same constraint). OSQP's stopping tolerances are relative
+    #: to the constraint scale: with a subsystem model carrying the human (D̄ ~100×
+    #: the prosthesis's) the unscaled rows stop it ~3 % short in u_s.
+    scale_dynamics: bool = False
+    #: OSQP's adaptive_rho_interval (0: its default, which picks the interval from
+    #: the setup time, not deterministic) and its initial ADMM step ρ_ADMM (0: its
+    #: default, 0.1). With the human in the model, near an active CLF constraint,
+    #: the defaults hit max_iter on about 1 tick in 1000; 50 and 1e-3 solved all
+    #: 14 such ticks of two 20-step runs, in at most 6 ms.
+    adaptive_rho_interval: int = 0
+    admm_rho: float = 0.0
+    #: When OSQP does not solve a tick, solve the same program with Clarabel (an
+    #: interior-point method: slower to set up, not troubled by the conditioning
+    #: that stalls ADMM); such a tick reports ``FALLBACK_SOLVED``.
+    fallback_solver: bool = False
 
 
 class QPSizes(NamedTuple):
@@ -92,7 +114,8 @@ class QPResult:
 
     @property
     def success(self) -> bool:
-        return self.status == OSQP_SOLVED and bool(np.all(np.isfinite(self.u)))
+        return (self.status in (OSQP_SOLVED, FALLBACK_SOLVED)
+                and bool(np.all(np.isfinite(self.u))))
 
 
 @dc.dataclass
@@ -152,13 +175,18 @@ class IDCLFQP:
         self.evaluators = QPEvaluators(cost.evaluator(), dynamics.evaluator(),
                                        clf_row.evaluator())
         self.solver = OsqpSolver()
+        self.fallback = ClarabelSolver() if self.weights.fallback_solver else None
         self.options = SolverOptions()
         for key, value in (("eps_abs", 1e-7), ("eps_rel", 1e-7),
                            ("max_iter", self.weights.max_iter),
                            ("polishing", 1), ("verbose", 0)):
             self.options.SetOption(OsqpSolver.id(), key, value)
-        #: The last solved tick's Υ: OSQP's warm start (None after a failed tick).
-        self._warm: np.ndarray | None = None
+        if self.weights.adaptive_rho_interval:
+            self.options.SetOption(OsqpSolver.id(), "adaptive_rho_interval",
+                                   self.weights.adaptive_rho_interval)
+        if self.weights.admm_rho:
+            self.options.SetOption(OsqpSolver.id(), "rho", self.weights.admm_rho)
+        self._last_x: np.ndarray | None = None
         # Constant blocks of the matrices, filled in place each tick.
         self._Q = np.zeros((n, n))
         self._Q_regularization = 2.0 * self.weights.sigma * np.eye(n)
@@ -211,7 +239,11 @@ class IDCLFQP:
             return self.not_solved(mats)
         e = self.evaluators
         e.cost.UpdateCoefficients(mats.Q, mats.b, is_convex=True)
-        e.dynamics.UpdateCoefficients(mats.Aeq, mats.beq)
+        if self.weights.scale_dynamics:
+            row = 1.0 / np.abs(mats.Aeq).max(axis=1)
+            e.dynamics.UpdateCoefficients(mats.Aeq * row[:, None], mats.beq * row)
+        else:
+            e.dynamics.UpdateCoefficients(mats.Aeq, mats.beq)
         e.clf.UpdateCoefficients(mats.Aclf, self._no_lower_bound, np.array([mats.clf_ub]))
         return self.run_solver(self.prog, self.vars, mats)
 
@@ -227,14 +259,20 @@ class IDCLFQP:
         """OSQP on ``prog``, and the result with V̇. ``variables`` is Υ, which must be
         ``prog``'s whole decision vector in creation order (read with ``get_x_val``)."""
         nv, nu, nh = self.sizes
-        if self._warm is not None:
-            prog.SetInitialGuess(variables, self._warm)
         t0 = time.perf_counter()
-        result = self.solver.Solve(prog, None, self.options)
+        guess = self._last_x if self.weights.warm_start else None
+        result = self.solver.Solve(prog, guess, self.options)
         solve_time = time.perf_counter() - t0
         status = int(result.get_solver_details().status_val)
+        if status != OSQP_SOLVED and self.fallback is not None:
+            second = self.fallback.Solve(prog, None, None)
+            if second.is_success():
+                result, status = second, FALLBACK_SOLVED
+            solve_time = time.perf_counter() - t0
         x = result.get_x_val()  # Υ is the program's whole decision vector, in order
-        self._warm = x if status == OSQP_SOLVED and np.all(np.isfinite(x)) else None
+        if self.weights.warm_start:
+            solved = status in (OSQP_SOLVED, FALLBACK_SOLVED) and np.all(np.isfinite(x))
+            self._last_x = x.copy() if solved else None
         qdd, u = x[:nv], x[nv:nv + nu]
         lam, delta = x[nv + nu:nv + nu + nh], float(x[-1])
         out = mats.outputs

@@ -14,7 +14,15 @@ subsystem state; hardware: encoders, IMU, foot switch), and — only when the
 controller's ``force_source`` is "oracle" — the exact ``F_f``. Its output
 ``u_s`` is the torque at the joints. Every part ticks at the one
 ``ProsthesisConfig.rate_hz``. The controller's ticks (``u_command``,
-``Jh_T_lambda``, ``F_used``, ``diagnostics``) are exported for the loggers.
+``Jh_T_lambda``, ``F_used``, ``F_socket`` where it has one, ``diagnostics``)
+are exported for the loggers.
+
+For ``id-clf-qp-fest-ri`` (beyond the paper) the controller's stance QP and
+the estimator share a model of their own: the prosthesis with the human's
+inertia reflected at the socket (``control.reflected_inertia``), built from
+``human_urdf``, the nominal full model of the subject (height and weight);
+the estimator also evaluates eq. 11 on the prosthesis alone, for the
+physical socket force it reports (``net_force``).
 """
 
 from __future__ import annotations
@@ -24,6 +32,7 @@ from pathlib import Path
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
 from drake_prosthesis.control.prosthesis_controller import ProsthesisController
+from drake_prosthesis.control.reflected_inertia import ReflectedHumanModel
 from drake_prosthesis.estimation.force_estimator import ForceEstimator
 from drake_prosthesis.gait.gait_file import Gait
 from drake_prosthesis.hardware.faults import FaultConfig
@@ -39,6 +48,9 @@ from drake_prosthesis.prosthesis.protocol import ControllerFactory, check_contro
 #: The controller's outputs the Prosthesis exports (its ``u_s`` as ``u_command``).
 TICK_OUTPUTS = {"u_command": "u_s", "Jh_T_lambda": "Jh_T_lambda", "F_used": "F_used",
                 "diagnostics": "diagnostics"}
+#: Exported when the controller has it: the physical socket force it assumed.
+OPTIONAL_TICK_OUTPUTS = {"F_socket": "F_socket"}
+REFLECTED_LAW = "id-clf-qp-fest-ri"
 
 
 class Prosthesis(Diagram):
@@ -48,20 +60,29 @@ class Prosthesis(Diagram):
     ``full_urdf``/``sub_urdf``: the full model the sensors read the plant's
     state with, and the prosthesis model (eq. 4-5) of which every part gets a
     ``PlanarModel`` of its own. ``controller_factory`` (default
-    ``ProsthesisController``): see ``prosthesis.protocol``.
+    ``ProsthesisController``): see ``prosthesis.protocol``. ``human_urdf``
+    (default ``full_urdf``): the nominal full model -fest-ri's reflected
+    inertia is computed from.
     """
 
     def __init__(self, full_urdf: Path | str, sub_urdf: Path | str, gait: Gait,
                  params: ProsthesisParams, config: ProsthesisConfig,
                  faults: FaultConfig | None = None,
-                 controller_factory: ControllerFactory | None = None):
+                 controller_factory: ControllerFactory | None = None,
+                 human_urdf: Path | str | None = None):
         super().__init__()
         self.config, self.faults = config, faults or FaultConfig()
         self.full_urdf, self.sub_urdf = full_urdf, sub_urdf
+        self.human_urdf = human_urdf or full_urdf
+        self.reflected = config.stance == REFLECTED_LAW
         builder = DiagramBuilder()
         self.sensors = builder.AddNamedSystem("sensors", self._sensors(gait, params))
+        # Encoder velocities are position differences: the first after an impact
+        # straddles it, so the estimator lets one more sample of a domain pass.
         self.estimator = builder.AddNamedSystem("force_estimator", ForceEstimator(
-            self._sub(), config.period_s, config.estimator_n))
+            self._stance_model(gait), config.period_s, config.estimator_n,
+            self._sub() if self.reflected else None,
+            settle_samples=1 if config.sensors == "hardware" else 0))
         self.controller = builder.AddNamedSystem("prosthesis_controller", self._controller(
             gait, params, controller_factory))
         self.motor = None
@@ -77,6 +98,14 @@ class Prosthesis(Diagram):
         """A prosthesis model of its own for one part."""
         return PlanarModel(self.sub_urdf)
 
+    def _stance_model(self, gait: Gait) -> PlanarModel:
+        """The stance QP's and the estimator's model: the prosthesis alone, or for
+        -fest-ri the prosthesis with the human's reflected inertia."""
+        if not self.reflected:
+            return self._sub()
+        return ReflectedHumanModel(self.sub_urdf, PlanarModel(self.human_urdf),
+                                   gait.domain("ps"), self.config.reflected_inertia)
+
     def _sensors(self, gait: Gait, params: ProsthesisParams) -> LeafSystem:
         full = PlanarModel(self.full_urdf)
         if self.config.sensors == "hardware":
@@ -90,7 +119,9 @@ class Prosthesis(Diagram):
         args = (ProsthesisSubsystem(sub), gait, torque_limits(params, sub.actuator_names()),
                 self.config)
         controller = (factory(*args) if factory is not None
-                      else ProsthesisController(*args, faults=self.faults))
+                      else ProsthesisController(*args, faults=self.faults, stance_subsystem=(
+                          ProsthesisSubsystem(self._stance_model(gait)) if self.reflected
+                          else None)))
         check_controller(controller)
         return controller
 
@@ -105,6 +136,9 @@ class Prosthesis(Diagram):
             connect(sensors.GetOutputPort(port), controller.GetInputPort(port))
         connect(sensors.GetOutputPort("swing_phase"), controller.GetInputPort("swing_phase"))
         connect(estimator.GetOutputPort("F_hat"), controller.GetInputPort("F_hat"))
+        for source, sink in (("net_force", "net_force"), ("count", "estimate_count")):
+            if controller.HasInputPort(sink):
+                connect(estimator.GetOutputPort(source), controller.GetInputPort(sink))
         connect(controller.GetOutputPort("u_s"), estimator.GetInputPort("u_s"))
         connect(controller.GetOutputPort("Jh_T_lambda"), estimator.GetInputPort("Jh_T_lambda"))
         if self.force_source == "oracle":
@@ -116,3 +150,6 @@ class Prosthesis(Diagram):
         builder.ExportOutput(applied, "u_s")
         for name, port in TICK_OUTPUTS.items():
             builder.ExportOutput(controller.GetOutputPort(port), name)
+        for name, port in OPTIONAL_TICK_OUTPUTS.items():
+            if controller.HasOutputPort(port):
+                builder.ExportOutput(controller.GetOutputPort(port), name)

@@ -17,6 +17,7 @@ from drake_prosthesis.common.config_io import load_typed, require_positive, vali
 from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.control.human_controller import HumanControlConfig
 from drake_prosthesis.control.prosthesis_controller import STANCE_LAWS
+from drake_prosthesis.control.reflected_inertia import ReflectedInertiaConfig
 from drake_prosthesis.hardware.faults import SENSOR_FAULTS, FaultConfig
 from drake_prosthesis.hardware.hardware_config import HardwareConfig
 from drake_prosthesis.models.model_error import ModelError
@@ -114,28 +115,41 @@ def _passive() -> ScenarioConfig:
 
 
 def _paper_sim() -> ScenarioConfig:
-    """The paper's simulation (§IV): ideal sensors, 1 kHz, N = 1, FL swing."""
+    """The paper's simulation (§IV): ideal sensors, 1 kHz, N = 1, FL swing, and a
+    continuous human (the feedback-linearizing law acts continuously, as in the
+    paper). The default controller is the estimated-force one that walks at
+    1 kHz: id-clf-qp-fest-ri (its reflected inertia: the ``tracking`` form); the
+    paper's own id-clf-qp-fest needs about 20 kHz (``experiments.rate_analysis``)."""
     return ScenarioConfig(
-        name="paper-sim", controller="id-clf-qp-fest", steps=20, max_sim_time_s=30.0,
+        name="paper-sim", controller="id-clf-qp-fest-ri", steps=20, max_sim_time_s=30.0,
         initial=InitialPose(from_gait=True), log_period_s=1e-3,
-        prosthesis=ProsthesisConfig(rate_hz=1000.0, estimator_n=1,
-                                    swing="feedback-linearization"))
+        human=HumanControlConfig(rate_hz=0.0),
+        prosthesis=ProsthesisConfig(stance="id-clf-qp-fest-ri", rate_hz=1000.0, estimator_n=1,
+                                    swing="feedback-linearization",
+                                    reflected_inertia=ReflectedInertiaConfig(form="tracking")))
 
 
 def _paper_hardware() -> ScenarioConfig:
-    """The paper's experiment (§V): 200 Hz, N = 10, encoders, IMU, motor limits, PD swing."""
+    """The paper's experiment (§V): 200 Hz, N = 10, encoders, IMU, motor limits, PD swing.
+
+    The human is held at 1 kHz (its default); the default controller is
+    id-clf-qp-fest-ri with the human lumped at the socket in its mid-stance
+    posture (the ``lumped`` form), which walks here."""
     config = _paper_sim()
     config.name = "paper-hardware"
     config.log_period_s = 2e-3
-    config.prosthesis = ProsthesisConfig(rate_hz=200.0, estimator_n=10, swing="pd",
+    config.human = HumanControlConfig()
+    config.prosthesis = ProsthesisConfig(stance="id-clf-qp-fest-ri", rate_hz=200.0,
+                                         estimator_n=10, swing="pd",
                                          swing_force="none", sensors="hardware",
-                                         hardware=HardwareConfig())
+                                         hardware=HardwareConfig(),
+                                         reflected_inertia=ReflectedInertiaConfig(form="lumped"))
     return config
 
 
 SCENARIOS = {"passive": _passive, "paper-sim": _paper_sim, "paper-hardware": _paper_hardware}
 CONTROLLERS = {"passive": ("zero-torque",), "paper-sim": STANCE_LAWS,
-               "paper-hardware": ("pd", "id-clf-qp", "id-clf-qp-fest")}
+               "paper-hardware": ("pd", "id-clf-qp", "id-clf-qp-fest", "id-clf-qp-fest-ri")}
 
 
 def scenario_names() -> list[str]:
