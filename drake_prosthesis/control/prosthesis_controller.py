@@ -2,7 +2,9 @@
 
 In prosthesis stance (ps) it runs the configured stance law — the
 model-independent ``pd`` baseline or one of the ID-CLF-QP variants of eq.
-8-9 (``id-clf-qp``, ``id-clf-qp-ff``, ``id-clf-qp-fest``) — and in swing
+8-9 (``id-clf-qp``, ``id-clf-qp-ff``, ``id-clf-qp-fest``, and beyond the paper
+``id-clf-qp-fest-ri``: +F_est on a subsystem model with the human's inertia
+reflected at the socket, ``control.reflected_inertia``) — and in swing
 (pns) the swing law (feedback linearization of the knee, or PD). Its
 outputs are held between ticks (a zero-order hold).
 
@@ -13,8 +15,10 @@ estimator's 𝓕^avg, and — only where a law asks for the exact F_f of eq. 3
 exact``) — the F_f oracle's. Which it needs it declares (``force_source``:
 ``FORCE_SOURCES``); the Prosthesis diagram wires the F_f input only then.
 
-A QP that fails (or is only "solved inaccurate") never reaches the motor:
-that tick falls back to the PD law and is counted. Every torque is clipped
+A QP that OSQP does not solve is solved again with Clarabel
+(``qp_fallback_solver``); one that still fails (or is only "solved
+inaccurate") never reaches the motor: that tick falls back to the PD law
+and is counted. Every torque is clipped
 to the motor limits (``hardware.motor.saturate``). Faults (``faults``): a
 measurement that is not finite (a NaN reading) holds the last torque for
 up to ``fault_hold_s``, then commands zero torque (a passive knee) until
@@ -40,6 +44,7 @@ from drake_prosthesis.control.joint_laws import (
     swing_feedback_linearization,
     swing_outputs,
 )
+from drake_prosthesis.control.reflected_inertia import ReflectedInertiaConfig
 from drake_prosthesis.control.res_clf import RESCLF
 from drake_prosthesis.gait.gait_file import Gait
 from drake_prosthesis.gait.outputs import output_terms
@@ -48,7 +53,7 @@ from drake_prosthesis.hardware.motor import saturate
 from drake_prosthesis.plant.hybrid_plant import PS
 from drake_prosthesis.plant.subsystem import ProsthesisSubsystem
 
-STANCE_LAWS = ("pd", "id-clf-qp", "id-clf-qp-ff", "id-clf-qp-fest")
+STANCE_LAWS = ("pd", "id-clf-qp", "id-clf-qp-ff", "id-clf-qp-fest", "id-clf-qp-fest-ri")
 SWING_LAWS = ("feedback-linearization", "pd")
 SWING_FORCES = ("exact", "estimate", "none")
 #: Where a law's interaction force comes from: nowhere ("none"), the force
@@ -58,7 +63,12 @@ SWING_FORCES = ("exact", "estimate", "none")
 FORCE_SOURCES = ("none", "estimator", "oracle")
 #: The force each stance law needs (eq. 8: none or exact F_f; eq. 9: 𝓕^est).
 STANCE_FORCE = {"pd": "none", "id-clf-qp": "none", "id-clf-qp-ff": "oracle",
-                "id-clf-qp-fest": "estimator"}
+                "id-clf-qp-fest": "estimator", "id-clf-qp-fest-ri": "estimator"}
+#: The interaction term each QP stance law puts into eq. 4.
+STANCE_TERM = {"id-clf-qp": "none", "id-clf-qp-ff": "exact", "id-clf-qp-fest": "estimate",
+               "id-clf-qp-fest-ri": "estimate"}
+#: OSQP settings of the -fest-ri QP, whose model carries the human (``QPWeights``).
+REFLECTED_QP = {"scale_dynamics": True, "adaptive_rho_interval": 50, "admm_rho": 1e-3}
 #: The force of each ``swing_force`` setting of the swing feedback linearization.
 SWING_FORCE = {"exact": "oracle", "estimate": "estimator", "none": "none"}
 
@@ -88,11 +98,12 @@ def diagnostic(rows: np.ndarray, name: str) -> np.ndarray:
 
 @dc.dataclass
 class Held:
-    """What a tick leaves held until the next: the four outputs and the memory."""
+    """What a tick leaves held until the next: the five outputs and the memory."""
 
     u: np.ndarray
     JtL: np.ndarray
     F: np.ndarray
+    Fs: np.ndarray
     diag: np.ndarray
     memory: np.ndarray
 
@@ -100,11 +111,17 @@ class Held:
 @dc.dataclass
 class Command:
     """One tick's result: torque, the QP's J̄_hᵀλ̄_h (for the estimator; zero
-    without a QP) and the interaction term the law assumed (zero if none)."""
+    without a QP), the interaction term the law assumed (zero if none) and
+    that term as the physical socket force J̄_fᵀ F_f of eq. 4 (``socket``; the
+    same as ``force`` except for -fest-ri, whose QP assumes the residual of
+    its augmented model: there the estimator's net force on the prosthesis
+    minus this tick's J̄_hᵀ λ̄_h, so that J̄_hᵀ λ̄_h + socket is the estimate
+    the paper's Fig. 4b compares)."""
 
     u: np.ndarray
     JtL: np.ndarray
     force: np.ndarray
+    socket: np.ndarray | None = None
 
 
 @dc.dataclass
@@ -128,6 +145,11 @@ class ProsthesisControlConfig:
     qp_rho: float = 1e4
     #: OSQP's iteration cap; a solve that hits it is a failed tick (PD fallback).
     qp_max_iter: int = 20000
+    #: Start each tick's OSQP solve from the last tick's solution.
+    qp_warm_start: bool = False
+    #: A tick OSQP does not solve is solved again with Clarabel (interior point)
+    #: before it counts as a QP failure (``QPWeights.fallback_solver``).
+    qp_fallback_solver: bool = True
     #: PD gains on the knee (Nm/rad, Nm s/rad): the stance baseline and fallback.
     #: Stiff enough to carry body weight on a bent knee (softer gains buckle it).
     pd_kp: float = 3000.0
@@ -143,6 +165,8 @@ class ProsthesisControlConfig:
     #: On a measurement that is not finite, hold the last torque this long
     #: (s), then command zero torque until the measurement recovers.
     fault_hold_s: float = 0.02
+    #: The human's inertia reflected at the socket (``id-clf-qp-fest-ri`` only).
+    reflected_inertia: ReflectedInertiaConfig = dc.field(default_factory=ReflectedInertiaConfig)
 
     def validate(self, path: str) -> None:
         for name, valid in (("stance", STANCE_LAWS), ("swing", SWING_LAWS),
@@ -186,14 +210,20 @@ class ProsthesisController(LeafSystem):
 
     Inputs: ``x_bar`` (q̄, q̄̇), ``domain``, ``swing_phase`` (τ, τ̇ in pns),
     ``F_hat`` (𝓕^avg), ``F_f`` (exact; declared only when ``force_source`` is
-    "oracle"). Outputs (held): ``u_s``, ``Jh_T_lambda`` (J̄_hᵀ λ̄_h of the last
-    QP, for the estimator), ``F_used`` and ``diagnostics`` (a ``Diagnostics``
-    vector). The ``ProsthesisControllerProtocol`` of ``prosthesis/`` is this
-    class's outside.
+    "oracle"), and the estimator's ``net_force`` (D̄ q̈̄^est + H̄ − B̄ u_s on the
+    prosthesis's own model; -fest-ri reports the socket force from it) and
+    ``estimate_count`` (the residuals in 𝓕^avg; none: the PD fallback).
+    Outputs (held): ``u_s``, ``Jh_T_lambda`` (J̄_hᵀ λ̄_h of the last QP, for
+    the estimator), ``F_used``, ``F_socket`` (``Command.socket``) and
+    ``diagnostics`` (a ``Diagnostics`` vector). The
+    ``ProsthesisControllerProtocol`` of ``prosthesis/`` is this class's
+    outside. ``stance_subsystem`` (default ``subsystem``) is the stance QP's
+    model: the reflected-inertia model for -fest-ri.
     """
 
     def __init__(self, subsystem: ProsthesisSubsystem, gait: Gait, u_max: np.ndarray,
-                 config: ProsthesisControlConfig, faults: FaultConfig | None = None):
+                 config: ProsthesisControlConfig, faults: FaultConfig | None = None,
+                 stance_subsystem: ProsthesisSubsystem | None = None):
         super().__init__()
         self.sub, self.model, self.config = subsystem, subsystem.model, config
         self.faults = faults or FaultConfig()
@@ -205,14 +235,19 @@ class ProsthesisController(LeafSystem):
         self._v_idx = [self.model.v_index(j) for j in self.joints]
         self._q_idx = [self.model.q_index(j) for j in self.joints]
         self.clf = stance_clf(config, len(self.joints))
-        self.qp = IDCLFQP(subsystem, self.clf, self.u_max,
-                          QPWeights(config.qp_sigma, config.qp_rho, config.qp_max_iter))
+        weights = QPWeights(config.qp_sigma, config.qp_rho, config.qp_max_iter,
+                            config.qp_warm_start, fallback_solver=config.qp_fallback_solver)
+        if config.stance == "id-clf-qp-fest-ri":
+            weights = dc.replace(weights, **REFLECTED_QP)
+        self.qp = IDCLFQP(stance_subsystem or subsystem, self.clf, self.u_max, weights)
         nq, nv, nu = self.model.nq, self.model.nv, self.model.B.shape[1]
         self.nq, self.nv, self.nu = nq, nv, nu
         self.x_port = self.DeclareVectorInputPort("x_bar", nq + nv)
         self.domain_port = self.DeclareVectorInputPort("domain", 1)
         self.phase_port = self.DeclareVectorInputPort("swing_phase", 2)
         self.F_hat_port = self.DeclareVectorInputPort("F_hat", nv)
+        self.net_force_port = self.DeclareVectorInputPort("net_force", nv)
+        self.count_port = self.DeclareVectorInputPort("estimate_count", 1)
         # The exact F_f only for a law that needs it: what it cannot see has no port.
         self.F_f_port = (self.DeclareVectorInputPort("F_f", 3)
                          if self.force_source == "oracle" else None)
@@ -224,12 +259,13 @@ class ProsthesisController(LeafSystem):
         port) and the ``TickMemory``; all updated every ``period_s``."""
         memory = TickMemory(np.zeros(len(TickMemory.get_fields())))
         memory.previous_domain = -1.0
-        sizes = {"u": self.nu, "JtL": self.nv, "F": self.nv, "diag": self._n_diag}
+        sizes = {"u": self.nu, "JtL": self.nv, "F": self.nv, "Fs": self.nv,
+                 "diag": self._n_diag}
         self._groups = {key: self.DeclareDiscreteState(n) for key, n in sizes.items()}
         self._groups["memory"] = self.DeclareDiscreteState(memory[:])
         self.DeclarePeriodicDiscreteUpdateEvent(self.config.period_s, 0.0, self._update)
         for port, key in (("u_s", "u"), ("Jh_T_lambda", "JtL"), ("F_used", "F"),
-                          ("diagnostics", "diag")):
+                          ("F_socket", "Fs"), ("diagnostics", "diag")):
             self.DeclareStateOutputPort(port, self._groups[key])
 
     def _held(self, context) -> Held:
@@ -269,7 +305,8 @@ class ProsthesisController(LeafSystem):
         d.u = u[0]
         memory = TickMemory(np.zeros(len(TickMemory.get_fields())))
         memory.previous_domain = domain
-        return Held(u, cmd.JtL, cmd.force, d[:], memory[:])
+        socket = cmd.force if cmd.socket is None else cmd.socket
+        return Held(u, cmd.JtL, cmd.force, socket, d[:], memory[:])
 
     def _invalid_measurement(self, held: Held, domain: int) -> Held:
         """A NaN reading: hold the last torque for ``fault_hold_s``, then zero torque.
@@ -285,7 +322,7 @@ class ProsthesisController(LeafSystem):
         d.tau = d.y = d.y_dot = d.y_desired = np.nan  # not measured this tick
         d.domain, d.sensor_invalid, d.u, d.u_raw = domain, 1.0, u[0], u[0]
         d.torque_held, d.torque_zeroed = float(hold), float(not hold)
-        return Held(u, held.JtL, held.F, d[:], memory[:])
+        return Held(u, held.JtL, held.F, held.Fs, d[:], memory[:])
 
     def _missed_tick(self, held: Held) -> Held:
         """The controller did not run: every output holds; only the flags change."""
@@ -303,9 +340,10 @@ class ProsthesisController(LeafSystem):
             return self.F_hat_port.Eval(context)
         return np.zeros(self.nv)
 
-    def _command(self, u: np.ndarray, JtL=None, force=None) -> Command:
+    def _command(self, u: np.ndarray, JtL=None, force=None, socket=None) -> Command:
         zero = np.zeros(self.nv)
-        return Command(u, zero if JtL is None else JtL, zero if force is None else force)
+        return Command(u, zero if JtL is None else JtL, zero if force is None else force,
+                       socket)
 
     def _pd_stance(self, q, v, d) -> np.ndarray:
         g = self.gait_ps
@@ -317,23 +355,33 @@ class ProsthesisController(LeafSystem):
         law = self.config.stance
         if law == "pd":
             return self._command(self._pd_stance(q, v, d))
-        which = {"id-clf-qp": "none", "id-clf-qp-ff": "exact", "id-clf-qp-fest": "estimate"}[law]
-        if which == "estimate" and first_tick:
+        which = STANCE_TERM[law]
+        no_estimate = which == "estimate" and (first_tick or self._no_estimate(context))
+        zero_prior = law == "id-clf-qp-fest-ri" and self.config.reflected_inertia.zero_prior
+        if no_estimate and not zero_prior:
             # The estimator's history ends at the impact: nothing to estimate from yet.
             d.fallback = 1.0
             return self._command(self._pd_stance(q, v, d))
-        d.estimate_available = 1.0
-        force = self._force(context, q, v, which)
+        d.estimate_available = float(not no_estimate)
+        force = np.zeros(self.nv) if no_estimate else self._force(context, q, v, which)
         r = self.qp.solve(q, v, self.gait_ps, force)
+        socket = None
+        if law == "id-clf-qp-fest-ri":  # the physical socket force, as Fig. 4b compares it
+            socket = self.net_force_port.Eval(context) - (r.J_h.T @ r.lam if r.success else 0)
         out = r.outputs
         d.tau, d.y, d.y_dot, d.y_desired = out.tau, out.y[0], out.y_dot[0], out.y_desired[0]
         d.V, d.Vdot, d.bound, d.delta = r.V, r.Vdot, r.bound, r.delta
         d.qp_status, d.qp_solve_us = r.status, r.solve_time_s * 1e6
         if not r.success:
             d.qp_failed, d.fallback = 1.0, 1.0
-            return self._command(self._pd_stance(q, v, d), force=force)
+            return self._command(self._pd_stance(q, v, d), force=force, socket=socket)
         d.qp_solved = 1.0
-        return self._command(r.u, r.J_h.T @ r.lam, force)
+        return self._command(r.u, r.J_h.T @ r.lam, force, socket)
+
+    def _no_estimate(self, context) -> bool:
+        """The estimator holds no residual of this domain yet (an unconnected count
+        port: the first tick of a domain only)."""
+        return self.count_port.HasValue(context) and self.count_port.Eval(context)[0] < 1
 
     def _swing(self, context, q, v, d) -> Command:
         tau, tau_dot = self.phase_port.Eval(context)

@@ -10,6 +10,15 @@ u_{s,k−1} and constraint wrench λ̄_{h,k−1}:
 
 𝓕 is the interaction force projected into the subsystem's joint space,
 J̄_fᵀ F_f, plus whatever the model misses (the residual dynamics).
+
+With a ``socket_model`` (beyond the paper: ``id-clf-qp-fest-ri``, whose model
+includes the human's reflected inertia) the estimator computes eq. 11 on
+both models from the same samples: ``F_hat`` on the QP's model (the
+residual the QP assumes) and ``net_force`` on the prosthesis's own model of
+eq. 4: D̄ q̈̄^est + H̄ − B̄ u_s, the physical J̄_hᵀ λ_h + J̄_fᵀ F_f on the
+prosthesis that the paper's Fig. 4b compares (the QP's λ̄_h cancels: the
+augmented QP's ground reaction carries the human's weight). The augmented
+model describes stance only; in swing both use the socket model.
 """
 
 from __future__ import annotations
@@ -18,8 +27,9 @@ import collections
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
+from drake_prosthesis.models.names import PS
 from drake_prosthesis.plant.planar_model import PlanarModel
 
 
@@ -40,6 +50,8 @@ class _History:
         self.v = None
         self.t = None
         self.domain = None
+        #: Samples stored in the current domain (the stored one included).
+        self.in_domain = 0
         self.residuals: collections.deque = collections.deque(maxlen=n)
 
 
@@ -50,18 +62,26 @@ class ForceEstimator(LeafSystem):
     ``Jh_T_lambda`` (J̄_hᵀ λ̄_h) of the controller's last tick, ``domain``.
     Output: ``F_hat`` = 𝓕^avg, the average of the last N residuals, including
     the one this tick's sample completes: the controller's update at tick k
-    reads 𝓕^avg_{k−1}, as in eq. 9. A domain switch (an impact between
-    ticks) clears the history: a velocity difference across an impact is not
-    an acceleration. A measurement that is not finite (a sensor fault) is
+    reads 𝓕^avg_{k−1}, as in eq. 9. ``net_force``: the average of D̄ q̈̄^est + H̄ −
+    B̄ u_s on ``socket_model`` (on ``model`` when there is none). ``count``: how
+    many residuals the average holds (0: no estimate yet). A domain switch (an
+    impact between ticks) clears the history: a velocity difference across an
+    impact is not an acceleration. With ``settle_samples`` = 1 (velocities that
+    are themselves differences of positions, as the hardware's encoders give:
+    the first velocity after an impact straddles it) the first sample of a
+    domain is not differenced either. A measurement that is not finite (a sensor fault) is
     skipped: the history holds, and the next good sample is differenced
     against the last good one, over the time between them.
     """
 
-    def __init__(self, model: PlanarModel, period_s: float, n_average: int):
+    def __init__(self, model: PlanarModel, period_s: float, n_average: int,
+                 socket_model: PlanarModel | None = None, settle_samples: int = 0):
         super().__init__()
         if n_average < 1:
             raise ValueError("n_average must be >= 1")
         self.model, self.period, self.n = model, period_s, n_average
+        self.settle = settle_samples
+        self.socket_model = socket_model
         nq, nv, nu = model.nq, model.nv, model.B.shape[1]
         self.nq, self.nv = nq, nv
         self.x_port = self.DeclareVectorInputPort("x_bar", nq + nv)
@@ -75,30 +95,51 @@ class ForceEstimator(LeafSystem):
                 allocate=lambda: AbstractValue.Make(None),
                 calc=lambda context, value: value.set_value(self._newest(context))))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, 0.0, self._update)
-        self.DeclareVectorOutputPort("F_hat", nv, self._output)
+        self.DeclareVectorOutputPort("F_hat", nv, lambda c, o: o.SetFromVector(
+            self._average(c)[:nv]))
+        self.DeclareVectorOutputPort("net_force", nv, lambda c, o: o.SetFromVector(
+            self._average(c)[-nv:]))
+        self.DeclareVectorOutputPort("count", 1, lambda c, o: o.SetFromVector(
+            [len(self._current_residuals(c))]))
 
     def _history_of(self, context) -> _History:
         return context.get_abstract_state(int(self._history)).get_value()
 
     def _newest(self, context) -> np.ndarray | None:
-        """𝓕_{k−1} from this tick's sample and the stored one (None if unavailable)."""
+        """𝓕_{k−1} from this tick's sample and the stored one, and the net force
+        D̄ q̈̄^est + H̄ − B̄ u_s on the socket model, stacked (None if unavailable)."""
         history = self._history_of(context)
         x = self.x_port.Eval(context)
         domain = self.domain_port.Eval(context)[0]
-        if history.v is None or domain != history.domain or not np.all(np.isfinite(x)):
+        if (history.v is None or domain != history.domain or not np.all(np.isfinite(x))
+                or history.in_domain <= self.settle):
             return None
         dt = context.get_time() - history.t
         if dt <= 0.0:
             return None
-        return residual_dynamics(self.model, history.q, history.v, x[self.nq:], dt,
-                                 self.u_port.Eval(context), self.JtL_port.Eval(context))
+        args = (history.q, history.v, x[self.nq:], dt, self.u_port.Eval(context),
+                self.JtL_port.Eval(context))
+        socket_model = self.socket_model or self.model
+        socket = residual_dynamics(socket_model, *args)
+        own = residual_dynamics(self.model, *args) if domain == PS else socket
+        return np.concatenate([own, socket + args[-1]])
 
-    def _output(self, context, output: BasicVector) -> None:
-        residuals = list(self._history_of(context).residuals)
+    def _current_residuals(self, context) -> list[np.ndarray]:
+        """The last N residuals of the current domain, this tick's newest included."""
+        history = self._history_of(context)
+        same = history.domain == self.domain_port.Eval(context)[0]
+        residuals = list(history.residuals) if same else []
         newest = self._newest_cache.Eval(context)
         if newest is not None:
             residuals = (residuals + [newest])[-self.n:]
-        output.SetFromVector(np.mean(residuals, axis=0) if residuals else np.zeros(self.nv))
+        return residuals
+
+    def _average(self, context) -> np.ndarray:
+        """𝓕^avg of eq. 12 and the average net force, stacked."""
+        residuals = self._current_residuals(context)
+        if not residuals:
+            return np.zeros(2 * self.nv)
+        return np.mean(residuals, axis=0)
 
     def _update(self, context, state) -> None:
         x = self.x_port.Eval(context)
@@ -110,8 +151,10 @@ class ForceEstimator(LeafSystem):
         domain = self.domain_port.Eval(context)[0]
         if old.domain == domain:
             new.residuals.extend(old.residuals)
+            new.in_domain = old.in_domain
         if newest is not None:
             new.residuals.append(newest)
         new.q, new.v = x[:self.nq].copy(), x[self.nq:].copy()
         new.t, new.domain = context.get_time(), domain
+        new.in_domain += 1
         state.get_mutable_abstract_state(int(self._history)).set_value(new)

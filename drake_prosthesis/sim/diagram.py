@@ -56,6 +56,7 @@ LOGGED_PORTS = ("x", "domain", "steps", "F_f", "lambda_g", "constraint_residual"
 #: Signals logged at the prosthesis's rate: log key → (system, port).
 TICK_LOGS = {"diagnostics": ("prosthesis", "diagnostics"), "u_s": ("prosthesis", "u_command"),
              "Jh_T_lambda": ("prosthesis", "Jh_T_lambda"), "F_used": ("prosthesis", "F_used"),
+             "F_socket": ("prosthesis", "F_socket"),
              "force_truth.joint_space_force": ("force_truth", "joint_space_force")}
 GROUND_RGBA = np.array([0.55, 0.6, 0.55, 1.0])
 
@@ -138,8 +139,10 @@ def add_prosthesis(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: G
     the plant differs from what the prosthesis was given.
     """
     sub_urdf = model_path(params, "prosthesis", config.model_config)
+    human_urdf = model_path(params, "human_prosthesis", config.model_config)
     prosthesis = builder.AddSystem(Prosthesis(plant.model.urdf, sub_urdf, gait, params.prosthesis,
-                                              config.prosthesis, config.faults, factory))
+                                              config.prosthesis, config.faults, factory,
+                                              human_urdf))
     for port in ("x", "domain"):
         builder.Connect(plant.GetOutputPort(port), prosthesis.GetInputPort(port))
     return prosthesis
@@ -185,6 +188,8 @@ def add_taps_and_loggers(builder: DiagramBuilder, built: BuiltDiagram, config: S
         built.loggers["human_y"] = log(human.GetOutputPort("y"), "log_human_y",
                                        config.log_period_s)
         for key, (system, port) in TICK_LOGS.items():
+            if not builder.GetSubsystemByName(system).HasOutputPort(port):
+                continue  # F_socket: only a controller that reports one
             source = builder.GetSubsystemByName(system).GetOutputPort(port)
             built.loggers[key] = log(source, f"log_{key.split('.')[-1]}",
                                      config.prosthesis.period_s)

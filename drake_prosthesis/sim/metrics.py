@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 
+from drake_prosthesis.control.id_clf_qp import FALLBACK_SOLVED
 from drake_prosthesis.control.prosthesis_controller import UNMEASURED_FLAGS, diagnostic
 from drake_prosthesis.plant.hybrid_plant import PNS, PS
 
@@ -127,6 +128,7 @@ def controller_metrics(logs: dict[str, np.ndarray], steps: int, u_max: np.ndarra
         "relaxation_max": float(diagnostic(diag, "delta")[solved].max()) if solved.any() else 0.0,
         "qp_solves": int(solved.sum() + diagnostic(diag, "qp_failed").sum()),
         "qp_failures": int(diagnostic(diag, "qp_failed").sum()),
+        "qp_fallback_solver_ticks": int(np.sum(diagnostic(diag, "qp_status") == FALLBACK_SOLVED)),
         "qp_solve_us_median": float(np.median(solve_us)) if len(solve_us) else None,
         "fallback_ticks": int(diagnostic(diag, "fallback").sum()),
         "torque_limit_violations": int(np.sum(np.abs(u_raw) > u_max[0] * (1 + 1e-6))
@@ -136,10 +138,31 @@ def controller_metrics(logs: dict[str, np.ndarray], steps: int, u_max: np.ndarra
         **stance_recovery(diag[measured]),
         **fault_metrics(diag, logs["t_ticks"], u_s, period_s),
     }
-    estimated = logs["Jh_T_lambda"] + logs["F_used"]
+    # The physical socket force (Fig. 4b): for -fest-ri not the residual its QP used.
+    estimated = logs["Jh_T_lambda"] + logs.get("F_socket", logs["F_used"])
     true = logs["force_truth.joint_space_force"]
     used = stance & (diagnostic(diag, "estimate_available") > 0)
     if used.any():
         err = estimated[used] - true[used]
         metrics["force_estimate_nrmse"] = _rms(err.ravel()) / _rms(true[used].ravel())
+        metrics["force_estimate_nrmse_same_tick"] = same_tick_nrmse(estimated, true, used,
+                                                                    stance)
     return metrics
+
+
+def same_tick_nrmse(estimated: np.ndarray, true: np.ndarray, used: np.ndarray,
+                    stance: np.ndarray) -> float | None:
+    """NRMSE of the estimate against the force of the tick it was measured over.
+
+    ``force_estimate_nrmse`` compares the force the QP used at tick k (eq. 9:
+    𝓕_{k−1}, measured over the previous tick, under the previous torque) with
+    the force at k: between ticks that differ by the torque's own step, which
+    at 1 kHz dominates. Here the estimate completed at tick k+1 (row k+1)
+    meets the true force at the end of that tick (row k): the estimator's
+    accuracy, without the one-tick lag that eq. 9 then adds.
+    """
+    pairs = used[1:] & stance[:-1]
+    if not pairs.any():
+        return None
+    est, ref = estimated[1:][pairs], true[:-1][pairs]
+    return _rms((est - ref).ravel()) / _rms(ref.ravel())
