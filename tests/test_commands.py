@@ -5,18 +5,18 @@ from __future__ import annotations
 import json
 
 from drake_prosthesis.cli import main
+from drake_prosthesis.experiments.compare import VARIANTS
 
 
 def test_compare_runs_every_variant_and_reports_the_claims(tmp_path, capsys):
     """paper-sim on one step: a table, the claims with PASS/FAIL, a log and summary per
-    variant and the figures; the exit code is 1 while a claim fails (at 1 kHz
-    ID-CLF-QP+F_est does not walk)."""
+    variant and the figures; the exit code is 1 exactly when a claim fails."""
     code = main(["compare", "--scenario", "paper-sim", "--steps", "1", "--out", str(tmp_path),
                  "--no-progress"])
     out = capsys.readouterr().out
     folder = tmp_path / "paper-sim"
     data = json.loads((folder / "compare.json").read_text())
-    variants = ("pd", "id-clf-qp", "id-clf-qp-ff", "id-clf-qp-fest")
+    variants = VARIANTS["paper-sim"]
     assert set(data["summaries"]) == set(variants)
     for name in variants:
         assert (folder / f"{name}.npz").stat().st_size > 0
@@ -24,8 +24,7 @@ def test_compare_runs_every_variant_and_reports_the_claims(tmp_path, capsys):
     claims = {c["text"]: c for c in data["claims"]}
     assert claims["id-clf-qp-ff walks 1 steps"]["passed"]
     assert claims["id-clf-qp-ff rms_stance_knee_deg <= 0.5"]["passed"]
-    assert not claims["id-clf-qp-fest walks 1 steps"]["passed"]
-    assert code == (0 if all(c["passed"] for c in data["claims"]) else 1) == 1
+    assert code == (0 if all(c["passed"] for c in data["claims"]) else 1)
     assert "[PASS] id-clf-qp-ff walks 1 steps" in out
     assert "clf_closed_loop_met_fraction" in (folder / "compare.txt").read_text()
     assert list(folder.glob("*.png")) or list(folder.glob("*.svg"))
