@@ -44,7 +44,7 @@ ISSUE_MUTATIONS = (
      "J = np.outer(-dyd, ph.J)", "J = np.outer(0.0 * dyd, ph.J)"),
     ("eq. 12's N-sample average → the newest residual",
      "drake_prosthesis/estimation/force_estimator.py",
-     "np.mean(residuals, axis=0) if residuals", "np.mean(residuals[-1:], axis=0) if residuals"),
+     "return np.mean(residuals, axis=0)", "return np.mean(residuals[-1:], axis=0)"),
     ("the RES-CLF's γ ten times smaller", "drake_prosthesis/control/res_clf.py",
      "self.gamma = float(", "self.gamma = 0.1 * float("),
     ("drop the Coriolis term from H in the estimator",
