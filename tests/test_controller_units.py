@@ -25,6 +25,7 @@ from drake_prosthesis.control.joint_laws import (
     swing_outputs,
 )
 from drake_prosthesis.control.prosthesis_controller import (
+    STANCE_LAWS,
     Diagnostics,
     ProsthesisControlConfig,
     ProsthesisController,
@@ -419,9 +420,8 @@ def test_software_fault_names_its_time(sub_sim):
 
 
 def test_controller_config_errors_name_the_field_and_the_valid_values():
-    with pytest.raises(UserError, match=r"^unknown prosthesis\.stance 'lqr' \(valid: pd, "
-                                        r"id-clf-qp, id-clf-qp-ff, id-clf-qp-fest, "
-                                        r"id-clf-qp-fest-ri\)$"):
+    valid = ", ".join(STANCE_LAWS)
+    with pytest.raises(UserError, match=rf"^unknown prosthesis\.stance 'lqr' \(valid: {valid}\)$"):
         ProsthesisControlConfig(stance="lqr").validate("prosthesis.")
     with pytest.raises(UserError, match=r"prosthesis\.rate_hz"):
         ProsthesisControlConfig(rate_hz=0.0).validate("prosthesis.")
