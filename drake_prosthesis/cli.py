@@ -49,6 +49,9 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--scenario", default="paper-sim")
     c.add_argument("--steps", type=int, default=None)
     c.add_argument("--out", type=Path, default=Path("out/compare"))
+    c.add_argument("--workers", type=int, default=1,
+                   help="run the variants in parallel on this many processes (Dask "
+                        "LocalCluster); 1 (default): one after another")
     c.add_argument("--rate-hz", type=float, default=None,
                    help="also run id-clf-qp-fest at this rate (the paper's condition)")
     c.add_argument("--no-progress", action="store_true")
@@ -149,7 +152,8 @@ def _compare(args) -> int:
     from drake_prosthesis.experiments.compare import format_claims, format_table, run_compare
 
     results, claims = run_compare(args.scenario, args.out / args.scenario, args.steps,
-                                  progress=not args.no_progress, rate_hz=args.rate_hz)
+                                  progress=not args.no_progress, workers=args.workers,
+                                  rate_hz=args.rate_hz)
     print(format_table({k: r.summary for k, r in results.items()}))
     print()
     print(format_claims(claims))

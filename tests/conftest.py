@@ -2,12 +2,20 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
 from drake_prosthesis.models.generation import model_path
 from drake_prosthesis.models.params import ModelParams
 from drake_prosthesis.plant.planar_model import PlanarModel
+
+
+def in_ci() -> bool:
+    """Under CI (``CI=true``, as ``.ci/run`` runs): a test that needs a system tool
+    (Chromium, Graphviz) must run there, never skip."""
+    return os.environ.get("CI", "").strip().lower() in ("1", "true", "yes")
 
 
 def load(model: str, config: str) -> PlanarModel:
@@ -44,3 +52,11 @@ def random_state(model: PlanarModel, seed: int, interface_rigid: bool = True):
             q[model.q_index(j)] = 0.0
             v[model.v_index(j)] = 0.0
     return q, v
+
+
+def care_by_hand(q1: float, q2: float) -> np.ndarray:
+    """P of the CARE Fᵀ P + P F − P G Gᵀ P + Q = 0 for one output ÿ = ν (RES-CLF, paper
+    §III-A), Q = diag(q1, q2), entrywise: p12² = q1, p11 = p12 p22, p22² = 2 p12 + q2."""
+    p12 = np.sqrt(q1)
+    p22 = np.sqrt(q2 + 2 * p12)
+    return np.array([[p12 * p22, p12], [p12, p22]])

@@ -13,7 +13,9 @@ J̄_fᵀ F_f (ID-CLF-QP+F_f), the residual-dynamics estimate 𝓕^avg (+F_est), 
 zero (the force-blind ID-CLF-QP). No inertia matrix is inverted.
 
 The program is built once with zero matrices; each tick only the
-coefficients change (``UpdateCoefficients``, ``set_bounds``) and OSQP solves.
+coefficients change (``UpdateCoefficients``, ``set_bounds``) and OSQP solves,
+warm-started from the last solved tick's Υ (the hard ticks near the CLF bound
+need far fewer ADMM iterations; the median tick is unchanged).
 """
 
 from __future__ import annotations

@@ -1,6 +1,11 @@
 """``drake-prosthesis compare``: the controller variants side by side (paper §IV).
 
 Runs each stance law of a scenario, then writes a table of their summaries,
+the paper's claims as measured numbers with pass/fail, and the figures. With
+``workers`` > 1 the variants run in parallel, one per process of a Dask
+``LocalCluster`` (as ``sweep`` runs its studies); each run is deterministic, so the
+files are the same as one after another (only the wall-clock fields differ).
+
 the paper's claims as measured numbers with pass/fail, and the figures.
 
 The estimated-force claims are made for each estimated-force variant: the
@@ -14,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses as dc
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +27,7 @@ import numpy as np
 from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.common.files import write_json, write_npz, write_text
 from drake_prosthesis.control.prosthesis_controller import diagnostic
-from drake_prosthesis.sim.scenarios import load_scenario
+from drake_prosthesis.sim.scenarios import ScenarioConfig, load_scenario
 from drake_prosthesis.sim.simulation import SimulationResult, simulate
 
 VARIANTS = {"paper-sim": ("pd", "id-clf-qp", "id-clf-qp-ff", "id-clf-qp-fest",
@@ -152,29 +158,70 @@ def format_claims(claims: list[Claim]) -> str:
     return "\n".join(lines)
 
 
-def run_compare(scenario: str, out_dir: Path, steps: int | None = None,
-                progress: bool = True, rate_hz: float | None = None
-                ) -> tuple[dict[str, SimulationResult], list[Claim]]:
-    """Runs every variant of ``scenario`` (and -fest at ``rate_hz``); writes table,
-    claims, logs and figures."""
-    from tqdm import tqdm
-
-    # matplotlib (heavy) is loaded only when figures are drawn, not by the CLI parser.
-    from drake_prosthesis.viz.figures import comparison_figures
-
+def variant_configs(scenario: str, steps: int | None, rate_hz: float | None = None,
+                    command: str = "compare") -> dict[str, ScenarioConfig]:
+    """The scenario's variants (``VARIANTS``), and id-clf-qp-fest at ``rate_hz``."""
     if scenario not in VARIANTS:
-        raise UserError(f"compare knows scenarios {', '.join(VARIANTS)}, not '{scenario}'")
+        raise UserError(f"{command} knows scenarios {', '.join(VARIANTS)}, not '{scenario}'")
     runs = {name: load_scenario(scenario, controller=name, steps=steps)
             for name in VARIANTS[scenario]}
     if rate_hz is not None:
         config = load_scenario(scenario, controller="id-clf-qp-fest", steps=steps)
         config.prosthesis.rate_hz = rate_hz
         runs[PAPER_CONDITION.format(rate=rate_hz)] = config
-    results = {}
-    for name, config in tqdm(runs.items(), desc=f"compare {scenario}", disable=not progress):
-        results[name] = simulate(config)
-        write_npz(out_dir / f"{name}.npz", results[name].logs)
-        write_json(out_dir / f"{name}.json", results[name].summary)
+    return runs
+
+
+def run_variant(config: ScenarioConfig) -> SimulationResult:
+    """One variant's run (a task on a Dask worker, or in this process)."""
+    return simulate(config)
+
+
+def simulate_variants(scenario: str, steps: int | None, workers: int = 1,
+                      progress: bool = True, command: str = "compare",
+                      rate_hz: float | None = None) -> dict[str, SimulationResult]:
+    """Every variant of ``scenario``, in ``variant_configs`` order: one after another
+    (``workers`` = 1) or on a LocalCluster of ``workers`` processes."""
+    from tqdm import tqdm
+
+    if workers < 1:
+        raise UserError(f"{command}: --workers must be at least 1, got {workers}")
+    runs = variant_configs(scenario, steps, rate_hz, command)
+    bar = tqdm(total=len(runs), desc=f"{command} {scenario}", disable=not progress,
+               file=sys.stderr)
+    if workers == 1:
+        results = {}
+        for name, config in runs.items():
+            results[name] = run_variant(config)
+            bar.update()
+        bar.close()
+        return results
+    from distributed import Client, LocalCluster, as_completed
+
+    with LocalCluster(n_workers=min(workers, len(runs)), threads_per_worker=1,
+                      processes=True, dashboard_address=":0") as cluster, \
+            Client(cluster) as client:
+        futures = {client.submit(run_variant, config, pure=False): name
+                   for name, config in runs.items()}
+        for _ in as_completed(futures):
+            bar.update()
+        bar.close()
+        done = {futures[f]: f.result() for f in futures}
+    return {name: done[name] for name in runs}
+
+
+def run_compare(scenario: str, out_dir: Path, steps: int | None = None,
+                progress: bool = True, workers: int = 1, rate_hz: float | None = None
+                ) -> tuple[dict[str, SimulationResult], list[Claim]]:
+    """Runs every variant of ``scenario`` (and -fest at ``rate_hz``) on ``workers``
+    processes; writes table, claims, logs and figures."""
+    # matplotlib (heavy) is loaded only when figures are drawn, not by the CLI parser.
+    from drake_prosthesis.viz.figures import comparison_figures
+
+    results = simulate_variants(scenario, steps, workers, progress, rate_hz=rate_hz)
+    for name, result in results.items():
+        write_npz(out_dir / f"{name}.npz", result.logs)
+        write_json(out_dir / f"{name}.json", result.summary)
     n_steps = steps if steps is not None else load_scenario(scenario).steps
     claims = CLAIMS[scenario](results, n_steps)
     summaries = {k: r.summary for k, r in results.items()}
