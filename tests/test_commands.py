@@ -16,7 +16,7 @@ def test_compare_runs_every_variant_and_reports_the_claims(tmp_path, capsys):
     out = capsys.readouterr().out
     folder = tmp_path / "paper-sim"
     data = json.loads((folder / "compare.json").read_text())
-    variants = ("pd", "id-clf-qp", "id-clf-qp-ff", "id-clf-qp-fest")
+    variants = ("pd", "id-clf-qp", "id-clf-qp-ff", "id-clf-qp-fest", "id-clf-qp-fest-ri")
     assert set(data["summaries"]) == set(variants)
     for name in variants:
         assert (folder / f"{name}.npz").stat().st_size > 0
@@ -25,6 +25,7 @@ def test_compare_runs_every_variant_and_reports_the_claims(tmp_path, capsys):
     assert claims["id-clf-qp-ff walks 1 steps"]["passed"]
     assert claims["id-clf-qp-ff rms_stance_knee_deg <= 0.5"]["passed"]
     assert not claims["id-clf-qp-fest walks 1 steps"]["passed"]
+    assert claims["id-clf-qp-fest-ri walks 1 steps"]["passed"]
     assert code == (0 if all(c["passed"] for c in data["claims"]) else 1) == 1
     assert "[PASS] id-clf-qp-ff walks 1 steps" in out
     assert "clf_closed_loop_met_fraction" in (folder / "compare.txt").read_text()

@@ -11,6 +11,7 @@ from test_control import _feedback_linearizing_torque
 from conftest import load
 from drake_prosthesis.control.human_controller import HumanControlConfig, HumanController
 from drake_prosthesis.control.id_clf_qp import IDCLFQP, QPWeights
+from drake_prosthesis.control.prosthesis_controller import REFLECTED_QP
 from drake_prosthesis.control.reflected_inertia import (
     ReflectedHumanModel,
     ReflectedInertiaConfig,
@@ -144,8 +145,9 @@ def test_fest_ri_qp_torque_is_the_feedback_linearizing_torque_of_the_augmented_m
     g = gait.domain("ps").prosthesis_part()
     force = np.random.default_rng(seed).normal(scale=50, size=sub.model.nv)
     clf = RESCLF(1, 0.1)
-    qp = IDCLFQP(sub, clf, np.array([1e6]),
-                 QPWeights(sigma=1e-10, rho=1e4, scale_dynamics=True))
+    # The -fest-ri controller's OSQP settings (a fixed adaptive-ρ interval: OSQP's
+    # default picks it from the setup time, and so the last digits from the load).
+    qp = IDCLFQP(sub, clf, np.array([1e6]), QPWeights(sigma=1e-10, rho=1e4, **REFLECTED_QP))
     r = qp.solve(s.q, s.v, g, force)
     assert r.success and r.delta < 1e-6
     u_fl = _feedback_linearizing_torque(sub, s.q, s.v, g, force, clf)
