@@ -37,7 +37,8 @@ def _scenario(tmp_path, controller: str, rate_hz: float, extra: str = "",
 def test_failed_qp_ticks_command_the_pd_law(tmp_path):
     """On every tick whose QP failed, u_s = clip(−K_p y − K_d ẏ) with the stance
     PD gains, on that tick's own y, ẏ (the fallback of the controller)."""
-    config = _scenario(tmp_path, "id-clf-qp-ff", 1000.0, prosthesis=", qp_max_iter: 1")
+    config = _scenario(tmp_path, "id-clf-qp-ff", 1000.0,
+                       prosthesis=", qp_max_iter: 1, qp_fallback_solver: false")
     run = simulate(config)
     diag = run.logs["diagnostics"]
     failed = diagnostic(diag, "qp_failed") > 0

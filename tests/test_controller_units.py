@@ -158,7 +158,7 @@ def test_pd_stance_and_clipping(sub_sim):
 
 
 def test_failed_qp_tick_is_pd_and_counted(sub_sim):
-    tick = Tick(sub_sim, stance="id-clf-qp-ff", qp_max_iter=1)
+    tick = Tick(sub_sim, stance="id-clf-qp-ff", qp_max_iter=1, qp_fallback_solver=False)
     q, v = _stance_state(sub_sim)
     r = tick.run()
     u, _ = _pd(sub_sim, q, v, tick.config.pd_kp, tick.config.pd_kd)
@@ -390,7 +390,7 @@ def test_a_qp_that_cannot_be_posed_falls_back_to_pd_and_keeps_its_force(sub_sim)
 
 
 def test_failed_qp_tick_logs_the_force_it_was_given(sub_sim):
-    tick = Tick(sub_sim, stance="id-clf-qp-ff", qp_max_iter=1)
+    tick = Tick(sub_sim, stance="id-clf-qp-ff", qp_max_iter=1, qp_fallback_solver=False)
     q, v = _stance_state(sub_sim)
     r = tick.run()
     F = ProsthesisSubsystem(sub_sim).interaction_jacobian(q, v).T @ tick.F_f
@@ -420,7 +420,8 @@ def test_software_fault_names_its_time(sub_sim):
 
 def test_controller_config_errors_name_the_field_and_the_valid_values():
     with pytest.raises(UserError, match=r"^unknown prosthesis\.stance 'lqr' \(valid: pd, "
-                                        r"id-clf-qp, id-clf-qp-ff, id-clf-qp-fest\)$"):
+                                        r"id-clf-qp, id-clf-qp-ff, id-clf-qp-fest, "
+                                        r"id-clf-qp-fest-ri\)$"):
         ProsthesisControlConfig(stance="lqr").validate("prosthesis.")
     with pytest.raises(UserError, match=r"prosthesis\.rate_hz"):
         ProsthesisControlConfig(rate_hz=0.0).validate("prosthesis.")
