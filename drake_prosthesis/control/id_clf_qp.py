@@ -13,9 +13,10 @@ J̄_fᵀ F_f (ID-CLF-QP+F_f), the residual-dynamics estimate 𝓕^avg (+F_est), 
 zero (the force-blind ID-CLF-QP). No inertia matrix is inverted.
 
 The program is built once with zero matrices; each tick only the
-coefficients change (``UpdateCoefficients``, ``set_bounds``) and OSQP solves,
-warm-started from the last solved tick's Υ (the hard ticks near the CLF bound
-need far fewer ADMM iterations; the median tick is unchanged).
+coefficients change (``UpdateCoefficients``, ``set_bounds``) and OSQP solves
+(optionally warm-started from the last solved tick's Υ: ``QPWeights.warm_start``,
+off by default). A tick OSQP does not solve can be solved again by Clarabel
+(``QPWeights.fallback_solver``) before it counts as a failure.
 """
 
 from __future__ import annotations
