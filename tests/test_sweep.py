@@ -137,7 +137,8 @@ def test_report_writes_plots_and_headline(faulty_study, tmp_path, capsys):
 def test_default_study_and_runs_are_picklable():
     spec = load_spec(REPO / "studies" / "default.yaml")
     runs = expand(spec)
-    assert len(spec.subjects()) >= 24 and len(runs) == 3 * len(spec.subjects())
+    assert len(spec.subjects()) >= 24 and len(runs) == len(spec.controllers) * len(spec.subjects())
+    assert "id-clf-qp-fest-ri" in spec.controllers
     heights = [h for h, _ in spec.subjects()]
     masses = [m for _, m in spec.subjects()]
     assert (min(heights), max(heights), min(masses), max(masses)) == (1.5, 1.95, 50.0, 110.0)
