@@ -206,3 +206,24 @@ def test_memoized_terms_follow_the_state_given_and_are_read_only(full_sim):
     with pytest.raises(ValueError):
         J[0, 0] = 0.0
 
+
+
+def test_velocity_dependent_queries_refuse_a_missing_velocity(full_sim):
+    """A q̇-dependent query with v=None would read the context's last velocities and
+    memoize them per q alone; it is refused, and the q-only queries still work."""
+    q, v = random_state(full_sim, 0)
+    H = full_sim.bias(q, v).copy()
+    queries = {
+        "bias": lambda: full_sim.bias(q, None),
+        "energy": lambda: full_sim.energy(q, None),
+        "kinetic_energy": lambda: full_sim.kinetic_energy(q, None),
+        "frame_bias_acceleration": lambda: full_sim.frame_bias_acceleration(
+            q, None, "prosthesis_thigh"),
+        "point_bias_acceleration": lambda: full_sim.point_bias_acceleration(
+            q, None, "prosthesis_sole"),
+    }
+    for name, query in queries.items():
+        with pytest.raises(ValueError, match=rf"PlanarModel\.{name} depends on the velocities"):
+            query()
+    assert full_sim.mass_matrix(q).shape == (full_sim.nv, full_sim.nv)
+    assert full_sim.bias(q, v) == pytest.approx(H, rel=0, abs=0)

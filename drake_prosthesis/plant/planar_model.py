@@ -48,6 +48,14 @@ def _read_only(value):
     return value
 
 
+def _need_v(v: np.ndarray | None, what: str) -> np.ndarray:
+    """``v``, refused when None: a q̇-dependent query without q̇ would read whatever
+    velocities the model's context last had (and memoize them per q)."""
+    if v is None:
+        raise ValueError(f"PlanarModel.{what} depends on the velocities: pass v")
+    return v
+
+
 def _xz_rows(axes: str) -> list[int]:
     """Rows of an (x, z) vector for world ``axes`` ("xz" → [0, 1], "z" → [1])."""
     return ["xz".index(a) for a in axes]
@@ -177,14 +185,15 @@ class PlanarModel:
         """H(q, q̇): Coriolis, centrifugal and gravity terms, D q̈ + H = B u + ...
         (read-only)."""
         return self.memoized("H", lambda: self.plant.CalcBiasTerm(self.context)
-                             - self.plant.CalcGravityGeneralizedForces(self.context), q, v)
+                             - self.plant.CalcGravityGeneralizedForces(self.context), q,
+                             _need_v(v, "bias"))
 
     def energy(self, q: np.ndarray, v: np.ndarray) -> float:
-        c = self.context_at(q, v)
+        c = self.context_at(q, _need_v(v, "energy"))
         return self.plant.CalcKineticEnergy(c) + self.plant.CalcPotentialEnergy(c)
 
     def kinetic_energy(self, q: np.ndarray, v: np.ndarray) -> float:
-        return self.plant.CalcKineticEnergy(self.context_at(q, v))
+        return self.plant.CalcKineticEnergy(self.context_at(q, _need_v(v, "kinetic_energy")))
 
     # --- points ------------------------------------------------------------
     def point_position(self, q: np.ndarray, frame: str, offset=None) -> np.ndarray:
@@ -211,7 +220,7 @@ class PlanarModel:
         return self.memoized(
             ("Jdot_v", frame), lambda: self.plant.CalcBiasTranslationalAcceleration(
                 self.context, JacobianWrtVariable.kV, self.frame(frame), _ORIGIN, self.world,
-                self.world)[::2, 0], q, v)
+                self.world)[::2, 0], q, _need_v(v, "point_bias_acceleration"))
 
     def point_kinematics(self, q: np.ndarray, v: np.ndarray, frame: str
                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -264,7 +273,8 @@ class PlanarModel:
     def frame_bias_acceleration(self, q: np.ndarray, v: np.ndarray, frame: str) -> np.ndarray:
         """(a_x, a_z, α_y) of the frame origin at zero v̇, in the world."""
         A = self.plant.CalcBiasSpatialAcceleration(
-            self.context_at(q, v), JacobianWrtVariable.kV, self.frame(frame), _ORIGIN,
+            self.context_at(q, _need_v(v, "frame_bias_acceleration")), JacobianWrtVariable.kV,
+            self.frame(frame), _ORIGIN,
             self.world, self.world)
         return np.array([A.translational()[0], A.translational()[2], A.rotational()[PITCH]])
 
@@ -272,5 +282,6 @@ class PlanarModel:
                                ) -> np.ndarray:
         """(L_y, p_x, p_z): angular momentum about a world point and linear momentum."""
         p = np.array([point_xz[0], 0.0, point_xz[1]])
-        h = self.plant.CalcSpatialMomentumInWorldAboutPoint(self.context_at(q, v), p)
+        h = self.plant.CalcSpatialMomentumInWorldAboutPoint(
+            self.context_at(q, _need_v(v, "spatial_momentum_about")), p)
         return np.array([h.rotational()[PITCH], h.translational()[0], h.translational()[2]])
