@@ -55,11 +55,15 @@ from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.gait.bezier import desired_outputs
 from drake_prosthesis.gait.gait_file import DomainGait
 from drake_prosthesis.gait.phase_variable import phase
+from drake_prosthesis.models.names import (
+    BASE_JOINTS,
+    INTERFACE_JOINTS,
+    PROSTHESIS_JOINTS,
+    SOCKET_FRAME,
+)
 from drake_prosthesis.plant.planar_model import PlanarModel
-from drake_prosthesis.plant.subsystem import BASE_JOINTS, PROSTHESIS_JOINTS, SOCKET_FRAME
 
 FORMS = ("lumped", "rigid", "slaved", "tracking")
-INTERFACE_JOINTS = ("socket_x", "socket_z", "socket_pitch")
 
 
 @dc.dataclass

@@ -119,9 +119,10 @@ class ForceEstimator(LeafSystem):
             return None
         args = (history.q, history.v, x[self.nq:], dt, self.u_port.Eval(context),
                 self.JtL_port.Eval(context))
-        socket_model = self.socket_model or self.model
-        socket = residual_dynamics(socket_model, *args)
-        own = residual_dynamics(self.model, *args) if domain == PS else socket
+        socket = residual_dynamics(self.socket_model or self.model, *args)
+        # Eq. 11 on the QP's own model differs only with a socket model, in stance.
+        own = (residual_dynamics(self.model, *args)
+               if self.socket_model is not None and domain == PS else socket)
         return np.concatenate([own, socket + args[-1]])
 
     def _current_residuals(self, context) -> list[np.ndarray]:

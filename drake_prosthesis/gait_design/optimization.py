@@ -57,7 +57,7 @@ from drake_prosthesis.gait.gait_file import PHASE_DEFINITION, DomainGait, Gait
 from drake_prosthesis.gait_design.mocap import HumanGait
 from drake_prosthesis.gait_design.pinned_model import PIN, PinnedModel
 from drake_prosthesis.models.generation import model_filename, model_path
-from drake_prosthesis.models.names import SOCKET_FRAME
+from drake_prosthesis.models.names import INTERFACE_JOINTS, SOCKET_FRAME
 from drake_prosthesis.models.params import ModelParams
 from drake_prosthesis.plant.planar_model import PlanarModel
 
@@ -400,7 +400,7 @@ class GaitProblem:
         self.full_ad = self.full.plant.ToAutoDiffXd()
         self.full_ad_context = self.full_ad.CreateDefaultContext()
         self.rigid = [i for i, n in enumerate(self.full_names)
-                      if n not in ("socket_x", "socket_z", "socket_pitch")]
+                      if n not in INTERFACE_JOINTS]
         self.targets = data_targets(human, self.full, self.options)
         self.prog = MathematicalProgram()
         self.models = [PinnedModel(self.params, s.stance_sole, s.swing_sole) for s in DOMAINS]
