@@ -22,9 +22,12 @@ import math
 from drake_prosthesis.common.config_io import require_positive
 from drake_prosthesis.common.errors import UserError
 
-#: "difference": (θ_k − θ_{k−1}) / T of the encoder readings; "filtered": that
-#: difference through a first-order low-pass (a motion controller's estimate).
-VELOCITY_MODES = ("difference", "filtered")
+#: "difference": (θ_k − θ_{k−1}) / T of the encoder readings at the controller's
+#: ticks; "filtered": that difference through a first-order low-pass; "drive":
+#: the motion controller's own estimate (paper §V: each ELMO drive "receives
+#: position and velocity feedback" from its encoder), the difference of its
+#: readings over its own period 1 / ``drive_rate_hz``, read at the tick.
+VELOCITY_MODES = ("difference", "filtered", "drive")
 #: Where the stance base pitch comes from: the IMU's socket pitch ("imu"), or
 #: the knee and ankle encoders with the foot flat on the ground ("flat-foot",
 #: the paper's hardware, §IV; needs an ankle joint).
@@ -43,6 +46,10 @@ class HardwareConfig:
     velocity: str = "difference"
     #: Cut-off of the "filtered" velocity's first-order low-pass (Hz).
     velocity_cutoff_hz: float = 50.0
+    #: Sampling rate of the "drive" velocity (Hz): a whole multiple of the
+    #: controller's rate. 1 kHz is conservative for a servo drive (their
+    #: velocity loops run faster); the paper does not give it.
+    drive_rate_hz: float = 1000.0
     #: Ticks between the controller's command and the torque at the joint: 0 or 1.
     latency_ticks: int = 0
     #: Gaussian noise, standard deviations: encoder angle at the joint (rad),
@@ -69,6 +76,7 @@ class HardwareConfig:
                 raise UserError(f"unknown {path}{name} '{getattr(self, name)}' "
                                 f"(valid: {', '.join(valid)})")
         require_positive(path, "velocity_cutoff_hz", self.velocity_cutoff_hz)
+        require_positive(path, "drive_rate_hz", self.drive_rate_hz)
         if isinstance(self.latency_ticks, bool) or self.latency_ticks not in LATENCY_TICKS:
             raise UserError(f"{path}latency_ticks must be 0 or 1 (at most one controller "
                             f"step), got {self.latency_ticks}")
@@ -79,6 +87,14 @@ class HardwareConfig:
                 raise UserError(f"{path}{name} must be a finite number >= 0, got {value}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise UserError(f"{path}seed must be an integer >= 0, got {self.seed}")
+
+    def drive_ticks_per_tick(self, period_s: float, path: str = "prosthesis.hardware.") -> int:
+        """Drive samples per controller tick of ``period_s``; a user error unless whole."""
+        ratio = self.drive_rate_hz * period_s
+        if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6:
+            raise UserError(f"{path}drive_rate_hz ({self.drive_rate_hz:g}) must be a whole "
+                            f"multiple of the controller's rate ({1 / period_s:g} Hz)")
+        return int(round(ratio))
 
     def foot_switch_delay_ticks(self, period_s: float) -> int:
         """The foot-switch delay in whole ticks of ``period_s`` (rounded up)."""

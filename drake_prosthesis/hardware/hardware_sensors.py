@@ -14,7 +14,14 @@ BeagleBone Black reading the ELMO motion controllers):
   first tick there is no last reading; it is taken as the reading of the
   joint one period earlier along its current velocity, θ − T θ̇ (the
   motion controller has been running before the controller starts), so the
-  first difference is the quantized joint velocity.
+  first difference is the quantized joint velocity. ``velocity = "drive"``:
+  the motion controller's estimate (paper §V: each ELMO drive "receives
+  position and velocity feedback" from its encoder), the difference of its
+  own readings over its period T_d = 1 / ``drive_rate_hz``, read at the tick:
+  (θ(t_k) − θ(t_k − T_d)) / T_d. It lags by T_d / 2 instead of T / 2 (0.5 ms
+  at 1 kHz against 2.5 ms at 200 Hz), and straddles an impact only when it
+  fell in the last T_d. This system keeps the drive's last reading as a
+  discrete state updated every T_d.
 * **IMU** on the socket: its pitch about world +y and its rate (a gyro),
   each with optional Gaussian noise. The paper's simulation is on point
   feet, where the knee alone does not fix the base pitch.
@@ -126,6 +133,13 @@ class HardwareSensors(LeafSystem):
         self.x_port = self.DeclareVectorInputPort("x", full.nq + full.nv)
         self.domain_port = self.DeclareVectorInputPort("domain", 1)
         self._memory = self.DeclareAbstractState(AbstractValue.Make(_NoSample()))
+        self._drive = None
+        if config.velocity == "drive":
+            self._drive_ratio = config.drive_ticks_per_tick(period_s)
+            self._drive_period = period_s / self._drive_ratio
+            self._drive = self.DeclareDiscreteState(len(self.joints))
+            self.DeclarePeriodicDiscreteUpdateEvent(self._drive_period, 0.0,
+                                                    self._drive_update)
         self._sample = self.DeclareCacheEntry(
             "this tick's measurement (or the held one)",
             ValueProducer(allocate=lambda: AbstractValue.Make(_NoSample()),
@@ -155,6 +169,20 @@ class HardwareSensors(LeafSystem):
     def _update(self, context, state) -> None:
         state.get_mutable_abstract_state(int(self._memory)).set_value(self.sample(context))
 
+    def _drive_counts(self, t: float, q_j: np.ndarray) -> np.ndarray:
+        """The drive's encoder reading at its own tick ``t`` (noise as the tick's)."""
+        j = round(t / self._drive_period)
+        if j % self._drive_ratio == 0:
+            noise = self.noise(j // self._drive_ratio)[:len(self.joints)]
+        else:
+            noise = self.noise(j, stream=1)[:len(self.joints)]
+        return encoder_counts(q_j + noise, self.config.encoder_counts_per_rev, self.reductions)
+
+    def _drive_update(self, context, state) -> None:
+        q = self.x_port.Eval(context)[:self.full.nq]
+        state.get_mutable_vector(self._drive).SetFromVector(
+            self._drive_counts(context.get_time(), q[self._q_idx]))
+
     def _x_bar(self, context, output: BasicVector) -> None:
         output.SetFromVector(self.sample(context).x_bar)
 
@@ -165,7 +193,8 @@ class HardwareSensors(LeafSystem):
         output.SetFromVector(self.sample(context).swing_phase)
 
     # --- one tick's measurement ------------------------------------------------
-    def _read_encoders(self, t: float, q_j: np.ndarray, v_j: np.ndarray, last: Sample | None
+    def _read_encoders(self, t: float, q_j: np.ndarray, v_j: np.ndarray, last: Sample | None,
+                       drive_last: np.ndarray | None = None
                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """This tick's readings (last good counts, their times), angles and velocities.
 
@@ -174,6 +203,8 @@ class HardwareSensors(LeafSystem):
         (``faults``): a NaN reading shows as NaN but is not kept as the last
         good one; a stuck one repeats the last reading as if new; a dropped
         one keeps the last reading and its time, and the velocity is held.
+        With the drive's velocity, ``drive_last`` is the drive's reading one
+        drive period before (a stuck encoder then reads zero velocity).
         """
         cfg = self.config
         counts = encoder_counts(q_j, cfg.encoder_counts_per_rev, self.reductions)
@@ -186,6 +217,7 @@ class HardwareSensors(LeafSystem):
             previous, previous_t = last.counts, last.read_t
         nan = np.zeros(len(self.joints), bool)
         held = np.zeros(len(self.joints), bool)
+        stuck = np.zeros(len(self.joints), bool)
         for i, joint in enumerate(self.joints):
             fault = self.faults.encoder_fault(t, self.period, joint)
             if fault == "encoder-nan" or (fault == "encoder-dropped" and last is not None):
@@ -194,9 +226,13 @@ class HardwareSensors(LeafSystem):
                 nan[i], held[i] = fault == "encoder-nan", fault == "encoder-dropped"
             elif fault == "encoder-stuck" and last is not None:
                 counts[i] = previous[i]  # the last reading again, as if new
+                stuck[i] = True
         with np.errstate(divide="ignore", invalid="ignore"):
             difference = (counts - previous) * self.resolution / (read_t - previous_t)
-        if cfg.velocity == "filtered" and last is not None:
+        if cfg.velocity == "drive" and last is not None:
+            drive = (counts - drive_last) * self.resolution / self._drive_period
+            joint_v = np.where(stuck, 0.0, drive)
+        elif cfg.velocity == "filtered" and last is not None:
             joint_v = last.joint_velocity + self._alpha * (difference - last.joint_velocity)
         else:
             joint_v = difference
@@ -206,11 +242,13 @@ class HardwareSensors(LeafSystem):
         angles[nan] = joint_v[nan] = np.nan
         return counts, read_t, angles, joint_v
 
-    def noise(self, tick: int) -> np.ndarray:
-        """Tick ``tick``'s draws: encoder angles (per joint), IMU pitch, IMU rate."""
+    def noise(self, tick: int, stream: int = 0) -> np.ndarray:
+        """Tick ``tick``'s draws: encoder angles (per joint), IMU pitch, IMU rate
+        (``stream`` 1: the drive's readings between the controller's ticks)."""
         if not np.any(self._stds):
             return np.zeros(len(self._stds))
-        rng = np.random.default_rng((self.config.seed, tick))
+        rng = np.random.default_rng((self.config.seed, tick, stream) if stream else
+                                    (self.config.seed, tick))
         return rng.standard_normal(len(self._stds)) * self._stds
 
     def measure(self, context, last: Sample | None) -> Sample:
@@ -221,8 +259,10 @@ class HardwareSensors(LeafSystem):
         q, v = x[:self.full.nq], x[self.full.nq:]
         noise = self.noise(round(t / self.period))
 
+        drive_last = (context.get_discrete_state(self._drive).get_value()
+                      if self._drive is not None else None)
         counts, read_t, angles, joint_v = self._read_encoders(
-            t, q[self._q_idx] + noise[:nj], v[self._v_idx], last)
+            t, q[self._q_idx] + noise[:nj], v[self._v_idx], last, drive_last)
 
         # Foot switch: the oldest of the last (delay + 1) samples.
         plant_domain = int(round(self.domain_port.Eval(context)[0]))

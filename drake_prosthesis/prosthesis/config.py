@@ -31,3 +31,5 @@ class ProsthesisConfig(ProsthesisControlConfig):
         super().validate(path)
         if self.sensors not in SENSORS:
             raise UserError(f"{path}sensors must be 'ideal' or 'hardware', got '{self.sensors}'")
+        if self.sensors == "hardware" and self.hardware.velocity == "drive":
+            self.hardware.drive_ticks_per_tick(self.period_s, f"{path}hardware.")

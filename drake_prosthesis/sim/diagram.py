@@ -57,7 +57,8 @@ LOGGED_PORTS = ("x", "domain", "steps", "F_f", "lambda_g", "constraint_residual"
 TICK_LOGS = {"diagnostics": ("prosthesis", "diagnostics"), "u_s": ("prosthesis", "u_command"),
              "Jh_T_lambda": ("prosthesis", "Jh_T_lambda"), "F_used": ("prosthesis", "F_used"),
              "F_socket": ("prosthesis", "F_socket"),
-             "force_truth.joint_space_force": ("force_truth", "joint_space_force")}
+             "force_truth.joint_space_force": ("force_truth", "joint_space_force"),
+             "force_truth.tick_mid_force": ("force_truth", "tick_mid_force")}
 GROUND_RGBA = np.array([0.55, 0.6, 0.55, 1.0])
 
 
@@ -215,7 +216,8 @@ def add_force_truth(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: 
     sub_urdf = prosthesis.sub_urdf
     true_state = builder.AddNamedSystem("true_state", IdealSensors(
         PlanarModel(plant.model.urdf), PlanarModel(sub_urdf), gait))
-    truth = builder.AddNamedSystem("force_truth", ForceTruth(PlanarModel(sub_urdf)))
+    truth = builder.AddNamedSystem("force_truth", ForceTruth(PlanarModel(sub_urdf),
+                                                             prosthesis.config.period_s))
     for port in ("x", "domain"):
         builder.Connect(plant.GetOutputPort(port), true_state.GetInputPort(port))
     for port in ("x_bar", "domain"):

@@ -97,7 +97,8 @@ def measured_rows(diag: np.ndarray) -> np.ndarray:
 
 
 def controller_metrics(logs: dict[str, np.ndarray], steps: int, u_max: np.ndarray,
-                       period_s: float, human_outputs: list[str]) -> dict:
+                       period_s: float, human_outputs: list[str], estimator_n: int = 1
+                       ) -> dict:
     """rms tracking, effort, CLF condition, QP statistics, force-estimate accuracy,
     fault responses. Tracking is over the ticks with a measurement."""
     diag = logs["diagnostics"]
@@ -147,7 +148,38 @@ def controller_metrics(logs: dict[str, np.ndarray], steps: int, u_max: np.ndarra
         metrics["force_estimate_nrmse"] = _rms(err.ravel()) / _rms(true[used].ravel())
         metrics["force_estimate_nrmse_same_tick"] = same_tick_nrmse(estimated, true, used,
                                                                     stance)
+        if "force_truth.tick_mid_force" in logs:
+            metrics["force_estimate_nrmse_tick_mean"] = tick_mean_nrmse(
+                estimated, logs["force_truth.tick_mid_force"], used, estimator_n)
     return metrics
+
+
+def tick_mean_nrmse(estimated: np.ndarray, mid: np.ndarray, used: np.ndarray, n: int
+                    ) -> float | None:
+    """NRMSE of the estimate against the true force averaged over the ticks it measured.
+
+    The loggers sample at the end of a simulator step, before that instant's
+    updates: row j of a tick signal is what the tick t_{j−1} computed (its
+    estimate: the residuals of eq. 11 over the N ticks ending at t_{j−1},
+    averaged by eq. 12), and row j of ``mid`` (``ForceTruth.tick_mid_force``)
+    the true force at t_{j−1} + T/2. So rows j−N..j−1 of ``mid`` are the
+    middles of the N ticks row j's estimate averages, and their mean is the
+    true force over those ticks, to second order in T. Rows whose window
+    does not lie wholly in estimated ticks (the start of a stance, where eq.
+    12 averages fewer) are left out.
+    """
+    windows = np.convolve(used.astype(float), np.ones(n), mode="full")[:len(used)]
+    rows = used & (windows >= n - 0.5)
+    rows[0] = False
+    if not rows.any():
+        return None
+    kernel = np.ones(n) / n
+    mean_mid = np.stack([np.convolve(mid[:, i], kernel, mode="full")[:len(mid)]
+                         for i in range(mid.shape[1])], axis=1)
+    # row j's window of mid ends at row j − 1
+    ref = np.vstack([np.zeros((1, mid.shape[1])), mean_mid[:-1]])
+    err = estimated[rows] - ref[rows]
+    return _rms(err.ravel()) / _rms(ref[rows].ravel())
 
 
 def same_tick_nrmse(estimated: np.ndarray, true: np.ndarray, used: np.ndarray,

@@ -115,7 +115,8 @@ def simulate(config: ScenarioConfig, *, html: bool = False, progress: bool = Fal
     if built.controller is not None:
         summary.update(controller_metrics(
             logs, summary["steps_completed"], built.controller.u_max,
-            config.prosthesis.period_s, built.gait.domain("ps").human_part().outputs))
+            config.prosthesis.period_s, built.gait.domain("ps").human_part().outputs,
+            config.prosthesis.estimator_n))
     return SimulationResult(summary, logs, html_text)
 
 
