@@ -557,3 +557,77 @@ def test_fault_window_is_start_to_start_plus_duration_or_one_tick():
     assert [f.active(t, T) for t in (0.095, 0.1, 0.105)] == [False, True, False]
     f = Fault("missed-tick", 0.1, 0.012)
     assert [f.active(t, T) for t in (0.1, 0.105, 0.11, 0.115)] == [True, True, True, False]
+
+
+# --- the motion controller's velocity (velocity: drive) ----------------------------------
+def _knee_wave(full_sim, sub_sim, configs: list[HardwareConfig], ticks: int,
+               amplitude: float = 0.5, omega: float = 2 * np.pi * 2.0) -> tuple[list, callable]:
+    """Sensors fed a knee angle θ(t) = A sin ωt (all else still); their x̄ at each tick."""
+    q, _ = random_state(full_sim, 5)
+    k_q, k_v = full_sim.q_index("prosthesis_knee"), full_sim.nq + full_sim.v_index(
+        "prosthesis_knee")
+    times = np.arange(0.0, ticks * T + 0.01, 2e-5)
+    xs = np.tile(np.concatenate([q, np.zeros(full_sim.nv)])[:, None], (1, len(times)))
+    xs[k_q] = q[k_q] + amplitude * np.sin(omega * times)
+    xs[k_v] = amplitude * omega * np.cos(omega * times)
+    builder = DiagramBuilder()
+    x_source = builder.AddSystem(TrajectorySource(PiecewisePolynomial.CubicShapePreserving(
+        times, xs)))
+    d_source = builder.AddSystem(ConstantVectorSource([0.0]))
+    systems = []
+    for config in configs:
+        s = builder.AddSystem(HardwareSensors(PlanarModel(full_sim.urdf),
+                                              PlanarModel(sub_sim.urdf), _gait(), config,
+                                              ProsthesisParams(), T))
+        builder.Connect(x_source.get_output_port(), s.GetInputPort("x"))
+        builder.Connect(d_source.get_output_port(), s.GetInputPort("domain"))
+        systems.append(s)
+    sim = Simulator(builder.Build())
+    logs = [[] for _ in configs]
+    for k in range(ticks):
+        sim.AdvanceTo(k * T)
+        for s, log in zip(systems, logs, strict=True):
+            log.append(s.GetOutputPort("x_bar").Eval(s.GetMyContextFromRoot(
+                sim.get_context())).copy())
+
+    def theta(t):
+        return q[k_q] + amplitude * np.sin(omega * np.asarray(t))
+    return [np.array(log) for log in logs], theta
+
+
+def test_drive_velocity_is_the_drives_own_difference_and_lags_by_half_its_period(
+        full_sim, sub_sim):
+    drive = HardwareConfig(encoder_counts_per_rev=FINE, velocity="drive", drive_rate_hz=1000.0)
+    (d, c), theta = _knee_wave(full_sim, sub_sim, [drive, HardwareConfig(
+        encoder_counts_per_rev=FINE)], 30)
+    v_k = sub_sim.nq + sub_sim.v_index("prosthesis_knee")
+    t = np.arange(30) * T
+    Td = 1e-3
+    # From the second tick on: (θ(t_k) − θ(t_k − T_d)) / T_d, the drive's own samples.
+    np.testing.assert_allclose(d[1:, v_k], (theta(t[1:]) - theta(t[1:] - Td)) / Td,
+                               atol=1e-7)
+    np.testing.assert_allclose(c[1:, v_k], (theta(t[1:]) - theta(t[1:] - T)) / T, atol=1e-7)
+    # A backward difference is the velocity half its period ago: T_d/2 instead of T/2.
+    true = 0.5 * 2 * np.pi * 2.0 * np.cos(2 * np.pi * 2.0 * t[1:])
+    lag_drive = np.max(np.abs(d[1:, v_k] - true))
+    lag_tick = np.max(np.abs(c[1:, v_k] - true))
+    assert lag_tick / lag_drive == pytest.approx(T / Td, rel=0.02)
+
+
+def test_drive_velocity_noise_is_two_independent_readings_over_its_period(full_sim, sub_sim):
+    noisy = HardwareConfig(velocity="drive", seed=2, encoder_noise_rad=1e-4)
+    quiet = HardwareConfig(velocity="drive")
+    (n, q), _ = _knee_wave(full_sim, sub_sim, [noisy, quiet], 400)
+    v_k = sub_sim.nq + sub_sim.v_index("prosthesis_knee")
+    q_k = sub_sim.q_index("prosthesis_knee")
+    assert np.std(n[1:, v_k] - q[1:, v_k]) == pytest.approx(np.sqrt(2) * 1e-4 / 1e-3, rel=0.12)
+    assert np.std(n[:, q_k] - q[:, q_k]) == pytest.approx(1e-4, rel=0.12)
+
+
+def test_drive_rate_must_be_a_whole_multiple_of_the_controllers():
+    from drake_prosthesis.prosthesis.config import ProsthesisConfig
+    config = ProsthesisConfig(rate_hz=300.0, sensors="hardware",
+                              hardware=HardwareConfig(velocity="drive", drive_rate_hz=1000.0))
+    with pytest.raises(UserError, match=r"prosthesis\.hardware\.drive_rate_hz"):
+        config.validate("prosthesis.")
+    dc.replace(config, rate_hz=200.0).validate("prosthesis.")

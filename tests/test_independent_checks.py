@@ -38,6 +38,7 @@ from drake_prosthesis.sim.metrics import (
     closed_loop_clf_fraction,
     controller_metrics,
     stance_recovery,
+    tick_mean_nrmse,
 )
 
 SOCKET = "prosthesis_thigh"
@@ -410,6 +411,62 @@ def test_controller_metrics_of_a_synthetic_run():
     used = (domain == PS) & (sensor_invalid == 0)
     nrmse = np.sqrt(np.mean(err[used] ** 2)) / np.sqrt(np.mean(true[used] ** 2))
     assert m["force_estimate_nrmse"] == pytest.approx(nrmse)
+
+
+@pytest.mark.parametrize("n", [1, 3])
+def test_tick_mean_nrmse_pairs_each_estimate_with_the_middles_of_the_ticks_it_averaged(n):
+    """Row j of a tick log is what tick j − 1 computed; row j of ``mid`` the true force
+    at the middle of tick j − 1. An estimate that is exactly the mean of the middles of
+    its N ticks, plus a known error, has exactly that error; one row off does not."""
+    rng = np.random.default_rng(5)
+    rows = 60
+    mid = rng.normal(size=(rows, 4)) * 50 + 200
+    used = np.ones(rows, bool)
+    used[:4] = used[30:33] = False           # the ticks after two impacts: no estimate
+    exact = np.zeros_like(mid)
+    for j in range(1, rows):
+        exact[j] = mid[max(j - n, 0):j].mean(axis=0)
+    err = rng.normal(size=mid.shape)
+    kept = used.copy()
+    for j in range(rows):
+        kept[j] = j >= n and used[j - n + 1:j + 1].all()
+    expected = np.sqrt(np.mean(err[kept] ** 2)) / np.sqrt(np.mean(exact[kept] ** 2))
+    assert tick_mean_nrmse(exact + err, mid, used, n) == pytest.approx(expected, rel=1e-12)
+    late = np.vstack([exact[1:], exact[-1:]])
+    assert tick_mean_nrmse(late, mid, used, n) > 10 * expected
+
+
+def test_force_truth_samples_the_middle_of_each_tick_and_holds_it(sub_sim):
+    """``tick_mid_force`` read at t_k is J̄_fᵀ F_f(t_k − T/2) (swing: no ground term)."""
+    from pydrake.systems.primitives import TrajectorySource
+    from pydrake.trajectories import PiecewisePolynomial
+
+    from drake_prosthesis.plant.hybrid_plant import PNS
+    from drake_prosthesis.plant.subsystem import ProsthesisSubsystem
+    from drake_prosthesis.sim.force_truth import ForceTruth
+
+    T = 0.005
+    rng = np.random.default_rng(2)
+    x = rng.normal(size=sub_sim.nq + sub_sim.nv) * 0.2
+    slope, offset = rng.normal(size=3) * 40, rng.normal(size=3) * 10
+
+    def F(t):
+        return offset + slope * t
+    builder = DiagramBuilder()
+    truth = builder.AddSystem(ForceTruth(sub_sim, T))
+    ramp = builder.AddSystem(TrajectorySource(PiecewisePolynomial.FirstOrderHold(
+        [0.0, 1.0], np.column_stack([F(0.0), F(1.0)]))))
+    for port, value in (("x_bar", x), ("domain", [float(PNS)]), ("lambda_g", np.zeros(2))):
+        source = builder.AddSystem(ConstantVectorSource(value))
+        builder.Connect(source.get_output_port(), truth.GetInputPort(port))
+    builder.Connect(ramp.get_output_port(), truth.GetInputPort("F_f"))
+    sim = Simulator(builder.Build())
+    J = ProsthesisSubsystem(sub_sim).interaction_jacobian(x[:sub_sim.nq], x[sub_sim.nq:])
+    for k in (1, 2, 7):
+        sim.AdvanceTo(k * T)
+        held = truth.GetOutputPort("tick_mid_force").Eval(
+            truth.GetMyContextFromRoot(sim.get_context()))
+        np.testing.assert_allclose(held, J.T @ F((k - 0.5) * T), rtol=1e-10, atol=1e-10)
 
 
 # --- the ID-CLF-QP's rows of eq. 8-9, by hand -----------------------------------------
