@@ -607,3 +607,38 @@ def test_force_source_is_the_most_any_law_needs_and_only_the_oracle_gets_f_f(
     ctrl = Tick(sub_sim, stance=stance, swing=swing, swing_force=swing_force).ctrl
     assert ctrl.force_source == source
     assert ctrl.HasInputPort("F_f") == (source == "oracle")
+
+
+@pytest.mark.parametrize("prior", ["last-stance", "zero"])
+def test_stance_prior_solves_the_qp_with_the_last_stances_first_residual_or_zero(sub_sim,
+                                                                                 prior):
+    """-fest-ri's ticks without an estimate: "last-stance" solves the QP with the first
+    residual the last stance used (PD on the first stance of a run), "zero" with 𝓕 = 0."""
+    from drake_prosthesis.control.reflected_inertia import ReflectedInertiaConfig
+
+    T = 1e-3
+    tick = Tick(sub_sim, stance="id-clf-qp-fest-ri", rate_hz=1 / T,
+                reflected_inertia=ReflectedInertiaConfig(prior=prior))
+    tick.ctrl.GetInputPort("net_force").FixValue(tick.context, np.zeros(sub_sim.nv))
+    q, v = _stance_state(sub_sim)
+    first = tick.run(0.0)["d"]
+    assert first.fallback == float(prior == "last-stance")
+    first_residual = tick.F_hat.copy()
+    assert tick.run(T)["F_used"] == pytest.approx(first_residual)
+    tick.F_hat = np.array([-7.0, -150.0, 2.0, 0.5])   # later residuals of the same stance
+    tick.set(q, v, PS)
+    assert tick.run(2 * T)["F_used"] == pytest.approx(tick.F_hat)
+    tick.set(q, v, PNS)
+    tick.run(3 * T)
+    tick.set(q, v, PS)
+    r = tick.run(4 * T)                         # the next stance's first tick
+    expected = first_residual if prior == "last-stance" else np.zeros(sub_sim.nv)
+    d = r["d"]
+    assert d.fallback == 0.0 and d.estimate_available == 0.0 and d.qp_solved == 1.0
+    assert r["F_used"] == pytest.approx(expected)
+    c = tick.config
+    qp = IDCLFQP(ProsthesisSubsystem(sub_sim), tick.ctrl.clf, np.array([U_MAX]),
+                 QPWeights(c.qp_sigma, c.qp_rho, c.qp_max_iter, scale_dynamics=True,
+                           adaptive_rho_interval=50, admm_rho=1e-3)).solve(
+        q, v, GAIT.domain("ps").prosthesis_part(), expected)
+    assert r["u_s"] == pytest.approx(np.clip(qp.u, -U_MAX, U_MAX), abs=1e-4)

@@ -109,6 +109,8 @@ def test_paper_sim_defaults_to_the_estimated_force_controller_that_walks_with_a_
     hardware = load_scenario("paper-hardware")
     assert hardware.controller == "id-clf-qp-fest-ri"
     assert hardware.prosthesis.reflected_inertia.form == "lumped"
+    assert hardware.prosthesis.reflected_inertia.prior == "last-stance"
+    assert hardware.prosthesis.hardware.velocity == "drive"
 
 
 def test_reflected_inertia_controller_walks_at_1khz(runs):

@@ -81,9 +81,11 @@ UNMEASURED_FLAGS = ("sensor_invalid", "missed_tick")
 
 
 #: What the controller remembers between ticks besides its held outputs: the
-#: ticks in a row with a non-finite measurement, and the domain of the last
-#: tick (−1 before the first).
-TickMemory = namedview("TickMemory", ["invalid_ticks", "previous_domain"])
+#: ticks in a row with a non-finite measurement, the domain of the last tick
+#: (−1 before the first), and for the "last-stance" prior whether one is
+#: held and whether this stance's has been taken.
+TickMemory = namedview("TickMemory", ["invalid_ticks", "previous_domain", "prior_held",
+                                      "prior_captured"])
 
 
 def diagnostics_fields() -> tuple[str, ...]:
@@ -98,7 +100,8 @@ def diagnostic(rows: np.ndarray, name: str) -> np.ndarray:
 
 @dc.dataclass
 class Held:
-    """What a tick leaves held until the next: the five outputs and the memory."""
+    """What a tick leaves held until the next: the five outputs, the memory and
+    the stance prior (``ReflectedInertiaConfig.prior``: "last-stance")."""
 
     u: np.ndarray
     JtL: np.ndarray
@@ -106,6 +109,7 @@ class Held:
     Fs: np.ndarray
     diag: np.ndarray
     memory: np.ndarray
+    prior: np.ndarray
 
 
 @dc.dataclass
@@ -260,7 +264,7 @@ class ProsthesisController(LeafSystem):
         memory = TickMemory(np.zeros(len(TickMemory.get_fields())))
         memory.previous_domain = -1.0
         sizes = {"u": self.nu, "JtL": self.nv, "F": self.nv, "Fs": self.nv,
-                 "diag": self._n_diag}
+                 "diag": self._n_diag, "prior": self.nv}
         self._groups = {key: self.DeclareDiscreteState(n) for key, n in sizes.items()}
         self._groups["memory"] = self.DeclareDiscreteState(memory[:])
         self.DeclarePeriodicDiscreteUpdateEvent(self.config.period_s, 0.0, self._update)
@@ -289,12 +293,23 @@ class ProsthesisController(LeafSystem):
         domain = int(round(self.domain_port.Eval(context)[0]))
         if not np.all(np.isfinite(x)):
             return self._invalid_measurement(held, domain)
-        first_tick = domain != int(TickMemory(held.memory).previous_domain)
+        old = TickMemory(held.memory)
+        first_tick = domain != int(old.previous_domain)
         q, v = x[:self.nq], x[self.nq:]
         d = Diagnostics(np.zeros(self._n_diag))
         d.domain = domain
+        memory = TickMemory(np.zeros(len(TickMemory.get_fields())))
+        memory.previous_domain = domain
+        memory.prior_held = old.prior_held
+        memory.prior_captured = 0.0 if first_tick else old.prior_captured
+        prior = held.prior
         if domain == PS:
-            cmd = self._stance(context, q, v, first_tick, d)
+            cmd = self._stance(context, q, v, first_tick, d,
+                               prior if old.prior_held else None)
+            if self._stance_prior() == "last-stance" and d.estimate_available and \
+                    not memory.prior_captured:
+                prior = cmd.force.copy()  # this stance's first residual: the next's prior
+                memory.prior_held = memory.prior_captured = 1.0
         else:
             cmd = self._swing(context, q, v, d)
         u = cmd.u
@@ -303,10 +318,8 @@ class ProsthesisController(LeafSystem):
             u, d.fallback = np.zeros(self.nu), 1.0
         u = saturate(u, self.u_max)
         d.u = u[0]
-        memory = TickMemory(np.zeros(len(TickMemory.get_fields())))
-        memory.previous_domain = domain
         socket = cmd.force if cmd.socket is None else cmd.socket
-        return Held(u, cmd.JtL, cmd.force, socket, d[:], memory[:])
+        return Held(u, cmd.JtL, cmd.force, socket, d[:], memory[:], prior)
 
     def _invalid_measurement(self, held: Held, domain: int) -> Held:
         """A NaN reading: hold the last torque for ``fault_hold_s``, then zero torque.
@@ -322,7 +335,7 @@ class ProsthesisController(LeafSystem):
         d.tau = d.y = d.y_dot = d.y_desired = np.nan  # not measured this tick
         d.domain, d.sensor_invalid, d.u, d.u_raw = domain, 1.0, u[0], u[0]
         d.torque_held, d.torque_zeroed = float(hold), float(not hold)
-        return Held(u, held.JtL, held.F, held.Fs, d[:], memory[:])
+        return Held(u, held.JtL, held.F, held.Fs, d[:], memory[:], held.prior)
 
     def _missed_tick(self, held: Held) -> Held:
         """The controller did not run: every output holds; only the flags change."""
@@ -351,19 +364,30 @@ class ProsthesisController(LeafSystem):
         d.tau, d.y, d.y_dot, d.y_desired = out.tau, out.y[0], out.y_dot[0], out.y_desired[0]
         return pd_torque(out.y, out.y_dot, self.config.pd_kp, self.config.pd_kd)
 
-    def _stance(self, context, q, v, first_tick: bool, d) -> Command:
+    def _stance_prior(self) -> str:
+        """What the stance law does before the estimator has a residual (PRIORS)."""
+        if self.config.stance == "id-clf-qp-fest-ri":
+            return self.config.reflected_inertia.prior
+        return "pd"
+
+    def _stance(self, context, q, v, first_tick: bool, d,
+                prior: np.ndarray | None = None) -> Command:
+        """The stance law; ``prior``: the last stance's first residual, if held."""
         law = self.config.stance
         if law == "pd":
             return self._command(self._pd_stance(q, v, d))
         which = STANCE_TERM[law]
         no_estimate = which == "estimate" and (first_tick or self._no_estimate(context))
-        zero_prior = law == "id-clf-qp-fest-ri" and self.config.reflected_inertia.zero_prior
-        if no_estimate and not zero_prior:
+        kind = self._stance_prior()
+        if no_estimate and (kind == "pd" or (kind == "last-stance" and prior is None)):
             # The estimator's history ends at the impact: nothing to estimate from yet.
             d.fallback = 1.0
             return self._command(self._pd_stance(q, v, d))
         d.estimate_available = float(not no_estimate)
-        force = np.zeros(self.nv) if no_estimate else self._force(context, q, v, which)
+        if not no_estimate:
+            force = self._force(context, q, v, which)
+        else:
+            force = np.zeros(self.nv) if kind == "zero" else prior
         r = self.qp.solve(q, v, self.gait_ps, force)
         socket = None
         if law == "id-clf-qp-fest-ri":  # the physical socket force, as Fig. 4b compares it

@@ -64,6 +64,9 @@ from drake_prosthesis.models.names import (
 from drake_prosthesis.plant.planar_model import PlanarModel
 
 FORMS = ("lumped", "rigid", "slaved", "tracking")
+#: What the -fest-ri stance law does on the ticks after an impact, before the
+#: estimator holds a residual of the new stance (``ReflectedInertiaConfig.prior``).
+PRIORS = ("pd", "zero", "last-stance")
 
 
 @dc.dataclass
@@ -74,16 +77,20 @@ class ReflectedInertiaConfig:
     scale: float = 1.0
     #: Phase of the fixed posture of the ``lumped`` form.
     lumped_phase: float = 0.5
-    #: With no residual yet (the ticks after an impact), solve the QP with 𝓕 = 0
-    #: instead of falling back to PD: the augmented model already carries the
-    #: human, so its residual is only what the model misses.
-    zero_prior: bool = False
+    #: With no residual yet (the ticks after an impact): "pd", fall back to the
+    #: PD law; "zero", solve the QP with 𝓕 = 0 (the augmented model already
+    #: carries the human, so its residual is only what the model misses);
+    #: "last-stance", solve it with the first residual of the last stance
+    #: (the same phase one stride earlier; PD on the first stance of a run).
+    prior: str = "pd"
 
     def validate(self, path: str) -> None:
         if self.form not in FORMS:
             raise UserError(f"unknown {path}form '{self.form}' (valid: {', '.join(FORMS)})")
         if not (self.scale >= 0 and math.isfinite(self.scale)):
             raise UserError(f"{path}scale must be a finite number >= 0, got {self.scale}")
+        if self.prior not in PRIORS:
+            raise UserError(f"unknown {path}prior '{self.prior}' (valid: {', '.join(PRIORS)})")
         if not 0.0 <= self.lumped_phase <= 1.0:
             raise UserError(f"{path}lumped_phase must lie in [0, 1], got {self.lumped_phase}")
 

@@ -132,9 +132,14 @@ def _paper_sim() -> ScenarioConfig:
 def _paper_hardware() -> ScenarioConfig:
     """The paper's experiment (§V): 200 Hz, N = 10, encoders, IMU, motor limits, PD swing.
 
-    The human is held at 1 kHz (its default); the default controller is
-    id-clf-qp-fest-ri with the human lumped at the socket in its mid-stance
-    posture (the ``lumped`` form), which walks here."""
+    The joint velocity is the motion controller's (§V: each ELMO drive gives
+    position and velocity feedback; ``velocity: drive`` at 1 kHz): with the
+    200 Hz tick's own encoder difference, half a tick late, the gait slows
+    step by step for every controller (docs/estimated_force.md). The human is
+    held at 1 kHz (its default); the default controller is id-clf-qp-fest-ri
+    with the human lumped at the socket in its mid-stance posture (the
+    ``lumped`` form), which solves the QP on the ticks after an impact with
+    the last stance's first residual (``prior: last-stance``)."""
     config = _paper_sim()
     config.name = "paper-hardware"
     config.log_period_s = 2e-3
@@ -142,8 +147,9 @@ def _paper_hardware() -> ScenarioConfig:
     config.prosthesis = ProsthesisConfig(stance="id-clf-qp-fest-ri", rate_hz=200.0,
                                          estimator_n=10, swing="pd",
                                          swing_force="none", sensors="hardware",
-                                         hardware=HardwareConfig(),
-                                         reflected_inertia=ReflectedInertiaConfig(form="lumped"))
+                                         hardware=HardwareConfig(velocity="drive"),
+                                         reflected_inertia=ReflectedInertiaConfig(
+                                             form="lumped", prior="last-stance"))
     return config
 
 
