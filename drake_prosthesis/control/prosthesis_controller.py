@@ -53,7 +53,17 @@ from drake_prosthesis.hardware.motor import saturate
 from drake_prosthesis.plant.hybrid_plant import PS
 from drake_prosthesis.plant.subsystem import ProsthesisSubsystem
 
-STANCE_LAWS = ("pd", "id-clf-qp", "id-clf-qp-ff", "id-clf-qp-fest", "id-clf-qp-fest-ri")
+STANCE_LAWS = ("pd", "id-clf-qp", "id-clf-qp-ff", "id-clf-qp-fest", "id-clf-qp-fest-ri",
+               "id-clf-qp-mo", "id-clf-qp-mo-ri", "id-clf-qp-lc", "id-clf-qp-lc-ri")
+#: Laws whose stance QP model carries the human's reflected inertia (beyond the paper).
+REFLECTED_LAWS = ("id-clf-qp-fest-ri", "id-clf-qp-mo-ri", "id-clf-qp-lc-ri")
+#: The force source behind each estimated-force law's ``F_hat`` (beyond the paper:
+#: the generalized-momentum observer and the socket load cell; the Prosthesis wires it).
+FORCE_ESTIMATORS = {"id-clf-qp-fest": "eq12", "id-clf-qp-fest-ri": "eq12",
+                    "id-clf-qp-mo": "momentum-observer", "id-clf-qp-mo-ri": "momentum-observer",
+                    "id-clf-qp-lc": "load-cell", "id-clf-qp-lc-ri": "load-cell"}
+#: Laws that report the physical socket force from their source's ``net_force``.
+NET_FORCE_LAWS = (*REFLECTED_LAWS, "id-clf-qp-mo", "id-clf-qp-lc")
 SWING_LAWS = ("feedback-linearization", "pd")
 SWING_FORCES = ("exact", "estimate", "none")
 #: Where a law's interaction force comes from: nowhere ("none"), the force
@@ -63,10 +73,11 @@ SWING_FORCES = ("exact", "estimate", "none")
 FORCE_SOURCES = ("none", "estimator", "oracle")
 #: The force each stance law needs (eq. 8: none or exact F_f; eq. 9: 𝓕^est).
 STANCE_FORCE = {"pd": "none", "id-clf-qp": "none", "id-clf-qp-ff": "oracle",
-                "id-clf-qp-fest": "estimator", "id-clf-qp-fest-ri": "estimator"}
+                "id-clf-qp-fest": "estimator", "id-clf-qp-fest-ri": "estimator",
+                **{law: "estimator" for law in FORCE_ESTIMATORS}}
 #: The interaction term each QP stance law puts into eq. 4.
 STANCE_TERM = {"id-clf-qp": "none", "id-clf-qp-ff": "exact", "id-clf-qp-fest": "estimate",
-               "id-clf-qp-fest-ri": "estimate"}
+               "id-clf-qp-fest-ri": "estimate", **{law: "estimate" for law in FORCE_ESTIMATORS}}
 #: OSQP settings of the -fest-ri QP, whose model carries the human (``QPWeights``).
 REFLECTED_QP = {"scale_dynamics": True, "adaptive_rho_interval": 50, "admm_rho": 1e-3}
 #: The force of each ``swing_force`` setting of the swing feedback linearization.
@@ -237,7 +248,7 @@ class ProsthesisController(LeafSystem):
         self.clf = stance_clf(config, len(self.joints))
         weights = QPWeights(config.qp_sigma, config.qp_rho, config.qp_max_iter,
                             config.qp_warm_start, fallback_solver=config.qp_fallback_solver)
-        if config.stance == "id-clf-qp-fest-ri":
+        if config.stance in REFLECTED_LAWS:
             weights = dc.replace(weights, **REFLECTED_QP)
         self.qp = IDCLFQP(stance_subsystem or subsystem, self.clf, self.u_max, weights)
         nq, nv, nu = self.model.nq, self.model.nv, self.model.B.shape[1]
@@ -357,7 +368,7 @@ class ProsthesisController(LeafSystem):
             return self._command(self._pd_stance(q, v, d))
         which = STANCE_TERM[law]
         no_estimate = which == "estimate" and (first_tick or self._no_estimate(context))
-        zero_prior = law == "id-clf-qp-fest-ri" and self.config.reflected_inertia.zero_prior
+        zero_prior = law in REFLECTED_LAWS and self.config.reflected_inertia.zero_prior
         if no_estimate and not zero_prior:
             # The estimator's history ends at the impact: nothing to estimate from yet.
             d.fallback = 1.0
@@ -366,7 +377,7 @@ class ProsthesisController(LeafSystem):
         force = np.zeros(self.nv) if no_estimate else self._force(context, q, v, which)
         r = self.qp.solve(q, v, self.gait_ps, force)
         socket = None
-        if law == "id-clf-qp-fest-ri":  # the physical socket force, as Fig. 4b compares it
+        if law in NET_FORCE_LAWS:  # the physical socket force, as Fig. 4b compares it
             socket = self.net_force_port.Eval(context) - (r.J_h.T @ r.lam if r.success else 0)
         out = r.outputs
         d.tau, d.y, d.y_dot, d.y_desired = out.tau, out.y[0], out.y_dot[0], out.y_desired[0]

@@ -1,7 +1,8 @@
 """``ProsthesisConfig``: the whole prosthesis in one typed config, with one rate.
 
 The fields of ``ProsthesisControlConfig`` (the stance and swing laws, the
-RES-CLF, the QP, the estimator's N of eq. 12, the fault hold) and the
+RES-CLF, the QP, the estimator's N of eq. 12, the fault hold), the
+momentum observer's f_c and the socket load cell (beyond the paper), and the
 prosthesis's hardware: which sensors (``ideal``: the paper's simulation,
 §IV; ``hardware``: encoders, IMU, foot switch and motor drive, §V) and their
 ``HardwareConfig``. ``rate_hz`` is stated once: the sensors, the force
@@ -12,7 +13,9 @@ import dataclasses as dc
 
 from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.control.prosthesis_controller import ProsthesisControlConfig
+from drake_prosthesis.estimation.momentum_observer import MomentumObserverConfig
 from drake_prosthesis.hardware.hardware_config import HardwareConfig
+from drake_prosthesis.hardware.load_cell import LoadCellConfig
 
 SENSORS = ("ideal", "hardware")
 
@@ -26,6 +29,12 @@ class ProsthesisConfig(ProsthesisControlConfig):
     sensors: str = "ideal"
     #: The hardware's settings (used with ``sensors: hardware``).
     hardware: HardwareConfig = dc.field(default_factory=HardwareConfig)
+    #: The generalized-momentum observer's cut-off (``id-clf-qp-mo``, ``-mo-ri``).
+    momentum_observer: MomentumObserverConfig = dc.field(
+        default_factory=MomentumObserverConfig)
+    #: The socket load cell (``id-clf-qp-lc``, ``-lc-ri``; beside the sensors
+    #: whichever they are).
+    load_cell: LoadCellConfig = dc.field(default_factory=LoadCellConfig)
 
     def validate(self, path: str) -> None:
         super().validate(path)

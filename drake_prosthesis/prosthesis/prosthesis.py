@@ -23,6 +23,12 @@ inertia reflected at the socket (``control.reflected_inertia``), built from
 ``human_urdf``, the nominal full model of the subject (height and weight);
 the estimator also evaluates eq. 11 on the prosthesis alone, for the
 physical socket force it reports (``net_force``).
+
+The force source behind the controller's ``F_hat`` is the stance law's
+(``FORCE_ESTIMATORS``; beyond the paper): eq. 10-12, the generalized-momentum
+observer (``-mo``), or a socket load cell (``-lc``: the ``load_cell`` sensor
+reading the true F_f at the ``socket_wrench`` input, its reading turned into
+eq. 4's term by ``LoadCellForce``). Each is the ``force_estimator`` system.
 """
 
 from __future__ import annotations
@@ -31,13 +37,20 @@ from pathlib import Path
 
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
-from drake_prosthesis.control.prosthesis_controller import ProsthesisController
+from drake_prosthesis.control.prosthesis_controller import (
+    FORCE_ESTIMATORS,
+    REFLECTED_LAWS,
+    ProsthesisController,
+)
 from drake_prosthesis.control.reflected_inertia import ReflectedHumanModel
 from drake_prosthesis.estimation.force_estimator import ForceEstimator
+from drake_prosthesis.estimation.load_cell_force import LoadCellForce
+from drake_prosthesis.estimation.momentum_observer import MomentumObserver
 from drake_prosthesis.gait.gait_file import Gait
 from drake_prosthesis.hardware.faults import FaultConfig
 from drake_prosthesis.hardware.hardware_sensors import HardwareSensors
 from drake_prosthesis.hardware.ideal_sensors import IdealSensors
+from drake_prosthesis.hardware.load_cell import LoadCell
 from drake_prosthesis.hardware.motor import MotorDrive, torque_limits
 from drake_prosthesis.models.params import ProsthesisParams
 from drake_prosthesis.plant.planar_model import PlanarModel
@@ -50,7 +63,8 @@ TICK_OUTPUTS = {"u_command": "u_s", "Jh_T_lambda": "Jh_T_lambda", "F_used": "F_u
                 "diagnostics": "diagnostics"}
 #: Exported when the controller has it: the physical socket force it assumed.
 OPTIONAL_TICK_OUTPUTS = {"F_socket": "F_socket"}
-REFLECTED_LAW = "id-clf-qp-fest-ri"
+#: The Prosthesis's input of the true socket wrench, which only a load cell reads.
+SOCKET_WRENCH = "socket_wrench"
 
 
 class Prosthesis(Diagram):
@@ -74,15 +88,13 @@ class Prosthesis(Diagram):
         self.config, self.faults = config, faults or FaultConfig()
         self.full_urdf, self.sub_urdf = full_urdf, sub_urdf
         self.human_urdf = human_urdf or full_urdf
-        self.reflected = config.stance == REFLECTED_LAW
+        self.reflected = config.stance in REFLECTED_LAWS
+        self.source = FORCE_ESTIMATORS.get(config.stance, "eq12")
         builder = DiagramBuilder()
         self.sensors = builder.AddNamedSystem("sensors", self._sensors(gait, params))
-        # Encoder velocities are position differences: the first after an impact
-        # straddles it, so the estimator lets one more sample of a domain pass.
-        self.estimator = builder.AddNamedSystem("force_estimator", ForceEstimator(
-            self._stance_model(gait), config.period_s, config.estimator_n,
-            self._sub() if self.reflected else None,
-            settle_samples=1 if config.sensors == "hardware" else 0))
+        self.load_cell = (builder.AddNamedSystem("load_cell", LoadCell(config.load_cell))
+                          if self.source == "load-cell" else None)
+        self.estimator = builder.AddNamedSystem("force_estimator", self._estimator(gait))
         self.controller = builder.AddNamedSystem("prosthesis_controller", self._controller(
             gait, params, controller_factory))
         self.motor = None
@@ -93,6 +105,24 @@ class Prosthesis(Diagram):
         self._wire(builder)
         builder.BuildInto(self)
         self.set_name("prosthesis")
+
+    def _estimator(self, gait: Gait) -> LeafSystem:
+        """The stance law's force source (``FORCE_ESTIMATORS``): eq. 10-12, the
+        momentum observer or the load cell's reading, on the stance model.
+
+        Encoder velocities are position differences: the first after an impact
+        straddles it, so the estimator and the observer let one more sample of a
+        domain pass."""
+        socket = self._sub() if self.reflected else None
+        settle = 1 if self.config.sensors == "hardware" else 0
+        model, period = self._stance_model(gait), self.config.period_s
+        if self.source == "momentum-observer":
+            return MomentumObserver(model, period, self.config.momentum_observer.cutoff_hz,
+                                    socket, settle_samples=settle)
+        if self.source == "load-cell":
+            return LoadCellForce(model, socket, self.config.load_cell.ri_filter_hz, period)
+        return ForceEstimator(model, period, self.config.estimator_n, socket,
+                              settle_samples=settle)
 
     def _sub(self) -> PlanarModel:
         """A prosthesis model of its own for one part."""
@@ -143,6 +173,10 @@ class Prosthesis(Diagram):
         connect(controller.GetOutputPort("Jh_T_lambda"), estimator.GetInputPort("Jh_T_lambda"))
         if self.force_source == "oracle":
             builder.ExportInput(controller.GetInputPort("F_f"), "F_f")
+        if self.load_cell is not None:
+            builder.ExportInput(self.load_cell.GetInputPort("F_f"), SOCKET_WRENCH)
+            for port in ("F_measured", "samples"):
+                connect(self.load_cell.GetOutputPort(port), estimator.GetInputPort(port))
         applied = controller.GetOutputPort("u_s")
         if self.motor is not None:
             connect(applied, self.motor.GetInputPort("u_command"))

@@ -43,7 +43,7 @@ from drake_prosthesis.models.model_error import true_plant_params
 from drake_prosthesis.models.params import ModelParams, load_model_params
 from drake_prosthesis.plant.hybrid_plant import HumanProsthesisPlant
 from drake_prosthesis.plant.planar_model import PlanarModel
-from drake_prosthesis.prosthesis.prosthesis import Prosthesis
+from drake_prosthesis.prosthesis.prosthesis import SOCKET_WRENCH, Prosthesis
 from drake_prosthesis.prosthesis.protocol import ControllerFactory
 from drake_prosthesis.sim.disturbance import PushConfig, TorsoPush
 from drake_prosthesis.sim.force_truth import ForceTruth
@@ -103,6 +103,9 @@ def build_diagram(config: ScenarioConfig, meshcat: Meshcat | None = None,
             builder.Connect(built.prosthesis.GetOutputPort("u_s"), system.GetInputPort("u_s"))
         if built.prosthesis.force_source == "oracle":
             add_oracle(builder, plant, built.gait, human, built.prosthesis)
+        if built.prosthesis.HasInputPort(SOCKET_WRENCH):  # a load cell at the socket
+            builder.Connect(plant.GetOutputPort("F_f"),
+                            built.prosthesis.GetInputPort(SOCKET_WRENCH))
         if config.push.active:
             add_push(builder, plant, built.gait, config.push)
     if detail == "full":
