@@ -6,6 +6,7 @@
     drake-prosthesis gait [--data FILE] [--out FILE] [--plot FILE]
     drake-prosthesis figures [--scenario NAME] [--log-dir DIR] [--out DIR] [--steps N]
     drake-prosthesis robustness [--scenario paper-hardware] [--steps 20] [--out DIR]
+    drake-prosthesis force-sources [--scenario paper-hardware] [--steps 20] [--out DIR]
     drake-prosthesis rate-analysis [--scenario paper-sim] [--measure] [--steps 4] [--out FILE]
     drake-prosthesis sweep SPEC.yaml [--workers N | --scheduler ADDRESS] [--resume] [--out DIR]
     drake-prosthesis sweep-report RESULTS [--out DIR]
@@ -72,6 +73,11 @@ def _parser() -> argparse.ArgumentParser:
     from drake_prosthesis.experiments.robustness import add_arguments as add_robustness_arguments
     add_robustness_arguments(sub.add_parser(
         "robustness", help="stance controllers under model error, a push and sensor noise"))
+
+    from drake_prosthesis.experiments.force_sources import add_arguments as add_force_arguments
+    add_force_arguments(sub.add_parser(
+        "force-sources", help="eq. 10-12, the momentum observer and the load cell: force "
+                              "NRMSE, lag, steps and tracking on paper-hardware"))
 
     from drake_prosthesis.experiments.rate_command import add_arguments as add_rate_arguments
     add_rate_arguments(sub.add_parser(
@@ -179,6 +185,12 @@ def _robustness(args) -> int:
     return run(args)
 
 
+def _force_sources(args) -> int:
+    from drake_prosthesis.experiments.force_sources import run
+
+    return run(args)
+
+
 def _rate_analysis(args) -> int:
     from drake_prosthesis.experiments.rate_command import run
     return run(args)
@@ -198,7 +210,7 @@ def _sweep_report(args) -> int:
 
 COMMANDS = {"simulate": _simulate, "compare": _compare, "models": _models, "diagram": _diagram,
             "gait": _gait, "figures": _figures, "robustness": _robustness,
-            "rate-analysis": _rate_analysis, "sweep": _sweep,
+            "rate-analysis": _rate_analysis, "force-sources": _force_sources, "sweep": _sweep,
             "sweep-report": _sweep_report}
 
 

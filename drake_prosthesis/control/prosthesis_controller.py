@@ -54,14 +54,14 @@ from drake_prosthesis.plant.hybrid_plant import PS
 from drake_prosthesis.plant.subsystem import ProsthesisSubsystem
 
 STANCE_LAWS = ("pd", "id-clf-qp", "id-clf-qp-ff", "id-clf-qp-fest", "id-clf-qp-fest-ri",
-               "id-clf-qp-mo", "id-clf-qp-mo-ri", "id-clf-qp-lc", "id-clf-qp-lc-ri")
+               "id-clf-qp-mo", "id-clf-qp-mo-ri", "id-clf-qp-lc")
 #: Laws whose stance QP model carries the human's reflected inertia (beyond the paper).
-REFLECTED_LAWS = ("id-clf-qp-fest-ri", "id-clf-qp-mo-ri", "id-clf-qp-lc-ri")
+REFLECTED_LAWS = ("id-clf-qp-fest-ri", "id-clf-qp-mo-ri")
 #: The force source behind each estimated-force law's ``F_hat`` (beyond the paper:
 #: the generalized-momentum observer and the socket load cell; the Prosthesis wires it).
 FORCE_ESTIMATORS = {"id-clf-qp-fest": "eq12", "id-clf-qp-fest-ri": "eq12",
                     "id-clf-qp-mo": "momentum-observer", "id-clf-qp-mo-ri": "momentum-observer",
-                    "id-clf-qp-lc": "load-cell", "id-clf-qp-lc-ri": "load-cell"}
+                    "id-clf-qp-lc": "load-cell"}
 #: Laws that report the physical socket force from their source's ``net_force``.
 NET_FORCE_LAWS = (*REFLECTED_LAWS, "id-clf-qp-mo", "id-clf-qp-lc")
 SWING_LAWS = ("feedback-linearization", "pd")

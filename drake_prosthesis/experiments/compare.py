@@ -30,11 +30,15 @@ from drake_prosthesis.control.prosthesis_controller import diagnostic
 from drake_prosthesis.sim.scenarios import ScenarioConfig, load_scenario
 from drake_prosthesis.sim.simulation import SimulationResult, simulate
 
+#: Beyond the paper: the other force sources (issue 16), the generalized-momentum
+#: observer (light and reflected model) and the socket load cell.
+FORCE_SOURCE_VARIANTS = ("id-clf-qp-mo", "id-clf-qp-mo-ri", "id-clf-qp-lc")
 VARIANTS = {"paper-sim": ("pd", "id-clf-qp", "id-clf-qp-ff", "id-clf-qp-fest",
-                          "id-clf-qp-fest-ri"),
-            "paper-hardware": ("pd", "id-clf-qp", "id-clf-qp-fest", "id-clf-qp-fest-ri")}
+                          "id-clf-qp-fest-ri", *FORCE_SOURCE_VARIANTS),
+            "paper-hardware": ("pd", "id-clf-qp", "id-clf-qp-fest", "id-clf-qp-fest-ri",
+                               *FORCE_SOURCE_VARIANTS)}
 #: The estimated-force variants the claims are made for.
-ESTIMATED = ("id-clf-qp-fest", "id-clf-qp-fest-ri")
+ESTIMATED = ("id-clf-qp-fest", "id-clf-qp-fest-ri", *FORCE_SOURCE_VARIANTS)
 #: The name of id-clf-qp-fest run at ``rate_hz`` (the paper's condition).
 PAPER_CONDITION = "id-clf-qp-fest@{rate:g}Hz"
 TABLE_KEYS = ("human_timing", "steps_completed", "fell", "rms_stance_knee_deg", "torque_effort",

@@ -167,8 +167,8 @@ def paper_figures(results: dict, out_dir: Path, gait_config: Path | None = None,
     written = [fig3_gait_fit(out_dir, gait_config, progress)] if fig3 else []
     written.append(_drawn(f.fig4a_stance_torque, results, out_dir))
     estimated = results.get("id-clf-qp-fest")
-    if estimated is not None:
-        written.append(_drawn(f.fig4b_force_estimate, estimated, out_dir))
+    if f.force_source_runs(results):
+        written.append(_drawn(f.fig4b_force_estimate, f.force_source_runs(results), out_dir))
     written.append(_drawn(f.fig5_knee_tracking, results, out_dir))
     if any(n != "id-clf-qp-ff" for n in results):
         written.append(_drawn(f.fig5_hardware_tracking, results, out_dir))

@@ -35,7 +35,7 @@ from drake_prosthesis.common.errors import UserError
 
 @dc.dataclass
 class LoadCellConfig:
-    """The socket load cell (``id-clf-qp-lc``, ``id-clf-qp-lc-ri``); defaults: the
+    """The socket load cell (``id-clf-qp-lc``); defaults: the
     middle of the class in the module docstring."""
 
     #: The cell's own sampling rate (Hz); its output is held between samples.
@@ -53,16 +53,12 @@ class LoadCellConfig:
     range_moment_nm: float = 150.0
     #: Seed of the draws; sample k's depend only on (seed, k).
     seed: int = 0
-    #: Not the cell's: the controller's first-order filter (Hz) of the residual
-    #: ``id-clf-qp-lc-ri`` derives from the reading (``estimation.load_cell_force``;
-    #: 0 = none).
-    ri_filter_hz: float = 20.0
 
     def validate(self, path: str) -> None:
         for name in ("rate_hz", "bandwidth_hz", "range_force_n", "range_moment_nm"):
             require_positive(path, name, getattr(self, name))
         for name in ("noise_force_n", "noise_moment_nm", "bias_walk_force_n",
-                     "bias_walk_moment_nm", "ri_filter_hz"):
+                     "bias_walk_moment_nm"):
             value = getattr(self, name)
             if not (value >= 0 and math.isfinite(value)):
                 raise UserError(f"{path}{name} must be a finite number >= 0, got {value}")

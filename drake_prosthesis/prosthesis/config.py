@@ -32,7 +32,7 @@ class ProsthesisConfig(ProsthesisControlConfig):
     #: The generalized-momentum observer's cut-off (``id-clf-qp-mo``, ``-mo-ri``).
     momentum_observer: MomentumObserverConfig = dc.field(
         default_factory=MomentumObserverConfig)
-    #: The socket load cell (``id-clf-qp-lc``, ``-lc-ri``; beside the sensors
+    #: The socket load cell (``id-clf-qp-lc``; beside the sensors
     #: whichever they are).
     load_cell: LoadCellConfig = dc.field(default_factory=LoadCellConfig)
 

@@ -120,7 +120,7 @@ class Prosthesis(Diagram):
             return MomentumObserver(model, period, self.config.momentum_observer.cutoff_hz,
                                     socket, settle_samples=settle)
         if self.source == "load-cell":
-            return LoadCellForce(model, socket, self.config.load_cell.ri_filter_hz, period)
+            return LoadCellForce(self._sub())
         return ForceEstimator(model, period, self.config.estimator_n, socket,
                               settle_samples=settle)
 

@@ -150,8 +150,7 @@ def _paper_hardware() -> ScenarioConfig:
 SCENARIOS = {"passive": _passive, "paper-sim": _paper_sim, "paper-hardware": _paper_hardware}
 CONTROLLERS = {"passive": ("zero-torque",), "paper-sim": STANCE_LAWS,
                "paper-hardware": ("pd", "id-clf-qp", "id-clf-qp-fest", "id-clf-qp-fest-ri",
-                                  "id-clf-qp-mo", "id-clf-qp-mo-ri", "id-clf-qp-lc",
-                                  "id-clf-qp-lc-ri")}
+                                  "id-clf-qp-mo", "id-clf-qp-mo-ri", "id-clf-qp-lc")}
 
 
 def scenario_names() -> list[str]:

@@ -1,7 +1,7 @@
 """The paper's figures from run logs (matplotlib, PNG and PDF).
 
 * Fig. 4a — prosthesis stance knee torque of the controller variants;
-* Fig. 4b — true against estimated joint-space force, J̄_hᵀλ̄_h + 𝓕;
+* Fig. 4b — true against estimated joint-space force, J̄_hᵀλ̄_h + 𝓕, of every force source;
 * Fig. 5 (top left) — knee tracking against the phase variable τ.
 """
 
@@ -19,7 +19,13 @@ from drake_prosthesis.control.prosthesis_controller import diagnostic  # noqa: E
 
 LABELS = {"pd": "PD", "id-clf-qp": "ID-CLF-QP", "id-clf-qp-ff": "ID-CLF-QP+$F_f$",
           "id-clf-qp-fest": r"ID-CLF-QP+$\mathcal{F}^{est}$",
-          "id-clf-qp-fest-ri": r"ID-CLF-QP+$\mathcal{F}^{est}$ (reflected inertia)"}
+          "id-clf-qp-fest-ri": r"ID-CLF-QP+$\mathcal{F}^{est}$ (reflected inertia)",
+          "id-clf-qp-mo": "ID-CLF-QP+momentum observer",
+          "id-clf-qp-mo-ri": "ID-CLF-QP+momentum observer (reflected inertia)",
+          "id-clf-qp-lc": "ID-CLF-QP+load cell"}
+#: The runs whose force Fig. 4b draws: every law with a force source of its own.
+FORCE_SOURCE_LAWS = ("id-clf-qp-fest", "id-clf-qp-fest-ri", "id-clf-qp-mo", "id-clf-qp-mo-ri",
+                     "id-clf-qp-lc")
 COMPONENTS = ("$x_B$", "$z_B$", r"$\theta_B$", r"$\theta_{pk}$")
 
 
@@ -65,23 +71,42 @@ def fig4a_stance_torque(results: dict, out_dir: Path) -> list[Path]:
     return _save(fig, out_dir, "fig4a_stance_knee_torque")
 
 
-def fig4b_force_estimate(result, out_dir: Path) -> list[Path]:
-    logs = result.logs
-    seg = _pick_stance(logs)
-    fig, axes = plt.subplots(len(COMPONENTS), 1, figsize=(5, 6), sharex=True)
-    if seg is not None:
-        t = logs["t_ticks"][seg] if "t_ticks" in logs else np.arange(seg.stop - seg.start)
-        true = logs["force_truth.joint_space_force"][seg]
+def fig4b_force_estimate(results, out_dir: Path) -> list[Path]:
+    """Each force source's J̄_hᵀλ̄_h + 𝓕 (dashed) against its own run's true
+    force (solid, in the same colour) over one stance, against the phase τ.
+
+    ``results``: one run, or {law: run}. The sample a source completes at a
+    tick meets the true force of the tick before (``metrics.same_tick_nrmse``)."""
+    runs = results if isinstance(results, dict) else {"id-clf-qp-fest": results}
+    fig, axes = plt.subplots(len(COMPONENTS), 1, figsize=(5.5, 6.5), sharex=True)
+    for j, (name, result) in enumerate(runs.items()):
+        logs = result.logs
+        seg = _pick_stance(logs)
+        if seg is None or seg.start < 1:
+            continue
+        color = f"C{j}"
+        tau = _field(logs, "tau")[seg]
+        true = logs["force_truth.joint_space_force"][seg.start - 1:seg.stop - 1]
         est = logs["Jh_T_lambda"][seg] + logs.get("F_socket", logs["F_used"])[seg]
+        used = _field(logs, "estimate_available")[seg] > 0
         for i, ax in enumerate(axes):
-            ax.plot(t, true[:, i], "k", label="true (full model)")
-            ax.plot(t, est[:, i], "--", color="tab:blue", label="estimated")
-            ax.set_ylabel(f"{COMPONENTS[i]}\n(N or Nm)")
-            ax.grid(alpha=0.3)
-    axes[0].set_title(r"Fig. 4b: $\bar J_h^T\bar\lambda_h + \mathcal{F}$, true vs estimated")
-    axes[0].legend(fontsize=8)
-    axes[-1].set_xlabel("time (s)")
+            ax.plot(tau, true[:, i], "-", color=color, lw=1.0, alpha=0.6,
+                    label="true" if i == 0 and j == 0 else None)
+            ax.plot(tau[used], est[used, i], "--", color=color, label=(
+                LABELS.get(name, name) if i == 0 else None))
+    for i, ax in enumerate(axes):
+        ax.set_ylabel(f"{COMPONENTS[i]}\n(N or Nm)")
+        ax.grid(alpha=0.3)
+    axes[0].set_title(r"Fig. 4b: $\bar J_h^T\bar\lambda_h + \mathcal{F}$: true (solid) "
+                      "vs each source (dashed)", fontsize=9)
+    axes[0].legend(fontsize=6)
+    axes[-1].set_xlabel(r"phase variable $\tau$ (-)")
     return _save(fig, out_dir, "fig4b_force_estimate")
+
+
+def force_source_runs(results: dict) -> dict:
+    """The runs of ``results`` with a force source of their own (Fig. 4b)."""
+    return {n: r for n, r in results.items() if n in FORCE_SOURCE_LAWS}
 
 
 def fig5_knee_tracking(results: dict, out_dir: Path) -> list[Path]:
@@ -162,8 +187,8 @@ def fig6_clf(result, out_dir: Path, phases: int = 4) -> list[Path]:
 
 def comparison_figures(results: dict, out_dir: Path) -> list[Path]:
     paths = fig4a_stance_torque(results, out_dir)
-    if "id-clf-qp-ff" in results and "id-clf-qp-fest" in results:
-        paths += fig4b_force_estimate(results["id-clf-qp-fest"], out_dir)
+    if force_source_runs(results):
+        paths += fig4b_force_estimate(force_source_runs(results), out_dir)
     paths += fig5_knee_tracking(results, out_dir)
     paths += fig5_hardware_tracking(results, out_dir)
     if "id-clf-qp-fest" in results:
