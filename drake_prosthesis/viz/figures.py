@@ -99,7 +99,8 @@ def fig4b_force_estimate(results, out_dir: Path) -> list[Path]:
         ax.grid(alpha=0.3)
     axes[0].set_title(r"Fig. 4b: $\bar J_h^T\bar\lambda_h + \mathcal{F}$: true (solid) "
                       "vs each source (dashed)", fontsize=9)
-    axes[0].legend(fontsize=6)
+    if axes[0].get_legend_handles_labels()[0]:
+        axes[0].legend(fontsize=6)
     axes[-1].set_xlabel(r"phase variable $\tau$ (-)")
     return _save(fig, out_dir, "fig4b_force_estimate")
 
