@@ -22,12 +22,15 @@ from drake_prosthesis.sim.scenarios import load_scenario
 from drake_prosthesis.sim.simulation import simulate
 
 STEPS = 20
+#: The paper's variants and -fest-ri, run for 20 steps here; the other force
+#: sources (issue 16) have their own tests and compare's 1-step test.
+WALKS = ("pd", "id-clf-qp", "id-clf-qp-ff", "id-clf-qp-fest", "id-clf-qp-fest-ri")
 
 
 @pytest.fixture(scope="module")
 def runs():
     return {name: simulate(load_scenario("paper-sim", controller=name, steps=STEPS))
-            for name in VARIANTS["paper-sim"]}
+            for name in WALKS}
 
 
 def test_exact_force_controller_walks_20_steps(runs):
