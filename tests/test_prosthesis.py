@@ -27,7 +27,8 @@ def _period(system) -> float:
 
 def test_every_part_of_the_prosthesis_ticks_at_its_one_rate(tmp_path):
     cfg = tmp_path / "rate.yaml"
-    cfg.write_text("prosthesis: {rate_hz: 400.0, sensors: hardware}\n")
+    cfg.write_text("prosthesis: {rate_hz: 400.0, sensors: hardware, "
+                   "hardware: {velocity: difference}}\n")
     config = dp.load_scenario("paper-hardware", cfg, controller="id-clf-qp-fest")
     prosthesis = dp.build_diagram(config, detail="loop").prosthesis
     parts = {s.get_name(): s for s in prosthesis.GetSystems()}
@@ -35,6 +36,15 @@ def test_every_part_of_the_prosthesis_ticks_at_its_one_rate(tmp_path):
     for name, system in parts.items():
         assert _period(system) == pytest.approx(1 / 400.0), name
 
+
+def test_the_drives_velocity_is_sampled_at_the_drive_rate_and_read_at_the_tick():
+    """paper-hardware's default velocity: the motion controller's, sampled at its own
+    rate (a discrete update every 1 ms) and read with the rest at the 200 Hz tick."""
+    config = dp.load_scenario("paper-hardware")
+    sensors = dp.build_diagram(config, detail="loop").prosthesis.GetSubsystemByName("sensors")
+    assert config.prosthesis.hardware.velocity == "drive"
+    assert _period(sensors) == pytest.approx(1 / config.prosthesis.hardware.drive_rate_hz)
+    assert sensors.period == pytest.approx(config.prosthesis.period_s)  # the sample
 
 @pytest.mark.parametrize("scenario, law, oracle", [
     ("paper-sim", "id-clf-qp-ff", True),
