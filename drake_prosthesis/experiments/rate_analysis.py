@@ -188,9 +188,23 @@ class Timing:
         return f"{1 / self.period_s:g} Hz, human {human}, N = {self.n_average}"
 
 
+def sensor_kernel(config: ScenarioConfig) -> tuple[float, ...]:
+    """The weights of ticks k−1, k−2 in the acceleration the estimator sees: a
+    velocity that is a backward difference over T_d is the velocity T_d/2 ago,
+    so its tick-to-tick difference spans [t_{k−1} − T_d/2, t_k − T_d/2]: (1 − r/2,
+    r/2), r = T_d/T (the tick's own difference: r = 1; the drive's: T_d = 1/drive_rate)."""
+    if config.prosthesis.sensors == "ideal":
+        return SENSOR_KERNELS["ideal"]
+    hardware = config.prosthesis.hardware
+    if hardware.velocity != "drive":
+        return SENSOR_KERNELS["difference"]
+    r = 1.0 / (hardware.drive_rate_hz * config.prosthesis.period_s)
+    return (1.0 - r / 2, r / 2)
+
+
 def timing_of(config: ScenarioConfig) -> Timing:
     """The ``Timing`` of a scenario."""
-    kernel = SENSOR_KERNELS["ideal" if config.prosthesis.sensors == "ideal" else "difference"]
+    kernel = sensor_kernel(config)
     return Timing(config.prosthesis.period_s, config.human.rate_hz,
                   config.human.delay_samples / config.human.rate_hz
                   if config.human.rate_hz > 0 else 0.0,
