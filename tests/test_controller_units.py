@@ -12,13 +12,17 @@ import dataclasses as dc
 
 import numpy as np
 import pytest
+from pydrake.solvers import ClarabelSolver
 from pydrake.systems.analysis import Simulator
 
 from conftest import care_by_hand, random_state
 from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.control.human_controller import HumanControlConfig, HumanController
 from drake_prosthesis.control.id_clf_qp import IDCLFQP, QPWeights
-from drake_prosthesis.control.interaction_force_oracle import InteractionForceOracle
+from drake_prosthesis.control.interaction_force_oracle import (
+    AffineForce,
+    InteractionForceOracle,
+)
 from drake_prosthesis.control.joint_laws import (
     pd_torque,
     swing_feedback_linearization,
@@ -39,7 +43,8 @@ from drake_prosthesis.gait.outputs import output_terms
 from drake_prosthesis.hardware.faults import Fault, FaultConfig, InjectedSoftwareFault
 from drake_prosthesis.plant.dynamics import solve_constrained
 from drake_prosthesis.plant.hybrid_plant import PNS, PS, HumanProsthesisPlant
-from drake_prosthesis.plant.subsystem import ProsthesisSubsystem
+from drake_prosthesis.plant.subsystem import ProsthesisSubsystem, subsystem_state_from_full
+from drake_prosthesis.sim.simulation import gait_initial_state
 
 U_MAX = 120.0
 GAIT = load_gait()
@@ -67,6 +72,7 @@ class Tick:
         self.context = self.simulator.get_mutable_context()
         self.F_hat = np.array([3.0, -200.0, 4.0, 1.0])
         self.F_f = np.array([20.0, -300.0, 5.0])
+        self.F_f_affine = AffineForce(self.F_f, np.array([[0.5], [-2.0], [1.2]]))
         self.set(*_stance_state(model), PS)
 
     def set(self, q, v, domain: int, phase=(0.4, 2.0)) -> None:
@@ -77,6 +83,8 @@ class Tick:
         port("F_hat").FixValue(c, self.F_hat)
         if self.ctrl.HasInputPort("F_f"):      # declared only for a law that needs it
             port("F_f").FixValue(c, self.F_f)
+        if self.ctrl.HasInputPort("F_f_affine"):
+            port("F_f_affine").FixValue(c, self.F_f_affine.to_vector())
 
     def run(self, t: float = 0.0) -> dict:
         """The controller's periodic tick at ``t`` (a multiple of its period)."""
@@ -307,6 +315,105 @@ def test_oracle_force_is_eq3_under_the_full_order_feedback_linearizing_torque(fu
     oracle.GetInputPort("x").FixValue(context, np.concatenate([q, v]))
     oracle.GetInputPort("domain").FixValue(context, [float(domain)])
     assert oracle.GetOutputPort("F_f").Eval(context) == pytest.approx(F_f)
+
+
+def _oracle_and_human(full_sim):
+    plant = HumanProsthesisPlant(full_sim)
+    constraints = plant.constraints_per_domain()
+    human = HumanController(full_sim, constraints, GAIT, HumanControlConfig(rate_hz=0.0))
+    return plant, human, InteractionForceOracle(full_sim, constraints, GAIT, human,
+                                                RESCLF(1, 0.05))
+
+
+def _full_response(full_sim, plant, human, q, v, u_s, domain=PS):
+    """A KKT solve of eq. 1-3 under (u_r of the human's law given u_s, u_s)."""
+    u = plant.torque_vector(human.torque(q, v, u_s, domain)[0], u_s)
+    anchor = full_sim.point_position(q, plant.feet[domain])
+    return solve_constrained(full_sim, plant.constraints(domain, anchor), q, v, u)
+
+
+@pytest.mark.parametrize("domain", [PS, PNS])
+def test_oracle_affine_force_is_eq3_under_the_humans_law_at_every_u_s(full_sim, domain):
+    """F⁰ + G u_s (``F_f_affine``) is the interface multiplier of a KKT solve with the
+    human's torque reacting to that u_s, for u_s far apart; its port says the same."""
+    plant, human, oracle = _oracle_and_human(full_sim)
+    q, v = random_state(full_sim, 7)
+    F = oracle.force_response(q, v, domain)
+    assert F.G.shape == (3, 1) and np.abs(F.G).max() > 1e-3   # F_f does depend on u_s
+    for u_s in (-80.0, 0.0, 35.0):
+        sol = _full_response(full_sim, plant, human, q, v, np.array([u_s]), domain)
+        assert F.at(np.array([u_s])) == pytest.approx(sol.multiplier("F_f"), abs=1e-8)
+    context = oracle.CreateDefaultContext()
+    oracle.GetInputPort("x").FixValue(context, np.concatenate([q, v]))
+    oracle.GetInputPort("domain").FixValue(context, [float(domain)])
+    assert oracle.GetOutputPort("F_f_affine").Eval(context) == pytest.approx(F.to_vector())
+
+
+def _ffx_qp(full_sim, sub_sim, oracle, q, v, u_max, sigma=1e-12):
+    """The -ffx QP at the full state (q, v), on the subsystem state T(x), solved."""
+    s = subsystem_state_from_full(full_sim, sub_sim, q, v)
+    sub = ProsthesisSubsystem(sub_sim)
+    F = oracle.force_response(q, v, PS)
+    J_f = sub.interaction_jacobian(s.q, s.v)
+    qp = IDCLFQP(sub, RESCLF(1, 0.05), np.array([u_max]),
+                 QPWeights(sigma=sigma, fallback_solver=True))
+    r = qp.solve(s.q, s.v, GAIT.domain("ps").prosthesis_part(), J_f.T @ F.F0, J_f.T @ F.G)
+    return qp, r, F
+
+
+@pytest.mark.parametrize("seed", [None, 1, 2])
+def test_ffx_qp_torque_is_the_full_model_feedback_linearization(full_sim, sub_sim, seed):
+    """-ffx (eq. 4 with J̄_fᵀ(F⁰ + G u_s)): its torque is the u_s of the full model's
+    feedback linearization (every output at its ν, the human's by its own law), and
+    its q̈̄ is what a KKT solve of the full model under that torque gives, through T(x).
+    To 1e-6 for the program itself (solved by Clarabel, an interior-point method), to
+    1e-4 for OSQP's solve (its tolerances) on the gait and two random states."""
+    plant, human, oracle = _oracle_and_human(full_sim)
+    q, v = (gait_initial_state(plant, GAIT)[:2] if seed is None
+            else random_state(full_sim, seed))
+    qp, r, _ = _ffx_qp(full_sim, sub_sim, oracle, q, v, 1e6)
+    assert r.success and r.delta < 1e-6
+    u_fl = oracle.feedback_linearizing_torque(q, v, PS)[0][full_sim.actuator_split()[1]]
+    x = ClarabelSolver().Solve(qp.prog).get_x_val()
+    nv, nu, _ = qp.sizes
+    for u, qdd, rel in ((x[nv:nv + nu], x[:nv], 1e-6), (r.u, r.qdd, 1e-4)):
+        assert u == pytest.approx(u_fl, rel=rel)
+        sol = _full_response(full_sim, plant, human, q, v, u)
+        physical = subsystem_state_from_full(full_sim, sub_sim, q, v, sol.vdot).vdot
+        assert qdd == pytest.approx(physical, abs=rel * np.abs(physical).max())
+
+
+def test_ffx_assumes_the_force_its_own_torque_produces_when_the_limit_binds(full_sim, sub_sim):
+    """With the torque limit binding, -ffx's interaction term is the full model's
+    J̄_fᵀF_f under the torque it commands; -ff's (F_f under the unbounded feedback-
+    linearizing torque) is not."""
+    plant, human, oracle = _oracle_and_human(full_sim)
+    q, v = gait_initial_state(plant, GAIT)[:2]
+    limit = 5.0
+    _, r, F = _ffx_qp(full_sim, sub_sim, oracle, q, v, limit, sigma=1e-7)
+    assert r.success and abs(r.u[0]) == pytest.approx(limit, rel=1e-5)
+    physical = _full_response(full_sim, plant, human, q, v, r.u).multiplier("F_f")
+    assert F.at(r.u) == pytest.approx(physical, abs=1e-6)
+    ff = oracle.feedback_linearizing_torque(q, v, PS)[1]
+    assert np.abs(ff - physical).max() > 1.0
+
+
+def test_ffx_tick_commands_the_qps_torque_and_reports_the_term_at_it(sub_sim):
+    """The controller's -ffx tick: the QP with J̄_fᵀ(F⁰ + G u_s) from ``F_f_affine``;
+    ``F_used`` is the term at the commanded torque."""
+    tick = Tick(sub_sim, stance="id-clf-qp-ffx")
+    assert tick.ctrl.force_source == "oracle" and tick.ctrl.HasInputPort("F_f_affine")
+    r = tick.run()
+    q, v = _stance_state(sub_sim)
+    sub = ProsthesisSubsystem(sub_sim)
+    J_f, F = sub.interaction_jacobian(q, v), tick.F_f_affine
+    c = tick.config
+    qp = IDCLFQP(sub, tick.ctrl.clf, np.array([U_MAX]),
+                 QPWeights(c.qp_sigma, c.qp_rho, c.qp_max_iter)).solve(
+        q, v, GAIT.domain("ps").prosthesis_part(), J_f.T @ F.F0, J_f.T @ F.G)
+    assert qp.success and r["d"].qp_solved == 1.0
+    assert r["u_s"] == pytest.approx(np.clip(qp.u, -U_MAX, U_MAX), abs=1e-6)
+    assert r["F_used"] == pytest.approx(J_f.T @ F.at(qp.u), abs=1e-6)
 
 
 def test_swing_feedback_linearization_function_solves_the_joint_rows(sub_sim):

@@ -133,6 +133,18 @@ class HumanController(LeafSystem):
         A = out.J @ qdd_per_u_r
         return np.linalg.solve(A, nu - out.J @ qdd_drift - out.Jdot_v), out.y
 
+    def torque_response(self, q: np.ndarray, v: np.ndarray, domain: int
+                        ) -> tuple[np.ndarray, np.ndarray]:
+        """(K, k) with u_r = K u_s + k: the law of ``torque`` as the affine function
+        of the prosthesis torque it is (the same solve, for every u_s at once)."""
+        out = output_terms(self.model, q, v, self.gaits[domain])
+        r = affine_in_torque(self.model, self.constraints[domain], q, v)
+        A = out.J @ r.A[:, self._r]
+        rhs = np.column_stack([-out.J @ r.A[:, self._s],
+                               self.output_acceleration(out) - out.J @ r.a - out.Jdot_v])
+        solved = np.linalg.solve(A, rhs)
+        return solved[:, :-1], solved[:, -1]
+
     def output_acceleration(self, out: OutputTerms) -> np.ndarray:
         """ν = −K_p y − K_d ẏ on the human's outputs."""
         return -self.config.kp * out.y - self.config.kd * out.y_dot

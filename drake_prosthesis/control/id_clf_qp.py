@@ -10,7 +10,10 @@ Decision variables Υ = (q̈̄, u_s, λ̄_h, δ). Per tick
 with J_c = (J_y; J̄_h), μ_pd = (ν_pd; 0): the outputs track ν_pd and the
 stance-foot constraint is soft, as in the paper. F is the interaction term:
 J̄_fᵀ F_f (ID-CLF-QP+F_f), the residual-dynamics estimate 𝓕^avg (+F_est), or
-zero (the force-blind ID-CLF-QP). No inertia matrix is inverted.
+zero (the force-blind ID-CLF-QP). It may depend on the torque, F = F⁰ + F_u u_s
+(beyond the paper, +F_f consistent with the QP's own torque: J̄_fᵀ(F⁰ + G u_s)):
+F_u moves to the decision variables' side of eq. 4, and the program is still a
+QP. No inertia matrix is inverted.
 
 The program is built once with zero matrices; each tick only the
 coefficients change (``UpdateCoefficients``, ``set_bounds``) and OSQP solves
@@ -93,7 +96,7 @@ class QPEvaluators:
 
     #: ‖J̇_c q̄̇ + J_c q̈̄ − μ_pd‖² + σ W(Υ) + ρ δ, as ½ΥᵀQΥ + bᵀΥ.
     cost: QuadraticCost
-    #: D̄ q̈̄ − B̄ u_s − J̄_hᵀ λ̄_h = F − H̄ (eq. 4).
+    #: D̄ q̈̄ − (B̄ + F_u) u_s − J̄_hᵀ λ̄_h = F − H̄ (eq. 4).
     dynamics: LinearEqualityConstraint
     #: L_G V J_y q̈̄ − δ ≤ −(γ/ε) V − L_F V − L_G V J̇_y q̄̇.
     clf: LinearConstraint
@@ -198,13 +201,13 @@ class IDCLFQP:
         self._r_c = np.zeros(ny + nh)
         self._no_lower_bound = np.array([-np.inf])
         self._Aeq = np.zeros((nv, n))
-        self._Aeq[:, nv:nv + nu] = -self.model.B
         self._Aclf = np.zeros((1, n))
         self._Aclf[0, -1] = -1.0
 
-    def assemble(self, q: np.ndarray, v: np.ndarray, gait: DomainGait, force: np.ndarray
-                 ) -> QPMatrices:
-        """The tick's matrices of eq. 8-9 at (q̄, q̄̇), written into the held buffers."""
+    def assemble(self, q: np.ndarray, v: np.ndarray, gait: DomainGait, force: np.ndarray,
+                 force_per_u: np.ndarray | None = None) -> QPMatrices:
+        """The tick's matrices of eq. 8-9 at (q̄, q̄̇), written into the held buffers;
+        the interaction term is ``force`` + ``force_per_u`` u_s (η̄ and η̄ × n_u)."""
         nv, nu, nh = self.sizes
         out = output_terms(self.model, q, v, gait)
         m = self.model
@@ -224,6 +227,10 @@ class IDCLFQP:
         Q[:nv, :nv] += 2.0 * J_c.T @ J_c
         b[:nv] = 2.0 * r_c @ J_c
         self._Aeq[:, :nv] = D
+        if force_per_u is None:
+            np.negative(m.B, out=self._Aeq[:, nv:nv + nu])
+        else:
+            np.negative(m.B + force_per_u, out=self._Aeq[:, nv:nv + nu])
         self._Aeq[:, nv + nu:nv + nu + nh] = -J_h.T
         bound = -self.clf.rate * V
         self._Aclf[0, :nv] = LgV @ out.J
@@ -231,11 +238,11 @@ class IDCLFQP:
         return QPMatrices(Q, b, self._Aeq, force - H, self._Aclf, float(clf_ub), out, J_h,
                           V, LfV, LgV, bound)
 
-    def solve(self, q: np.ndarray, v: np.ndarray, gait: DomainGait, force: np.ndarray
-              ) -> QPResult:
+    def solve(self, q: np.ndarray, v: np.ndarray, gait: DomainGait, force: np.ndarray,
+              force_per_u: np.ndarray | None = None) -> QPResult:
         """One tick: update the QP's coefficients in place with the interaction term
-        ``force`` and solve."""
-        mats = self.assemble(q, v, gait, force)
+        ``force`` (+ ``force_per_u`` u_s) and solve."""
+        mats = self.assemble(q, v, gait, force, force_per_u)
         if not mats.finite:
             return self.not_solved(mats)
         e = self.evaluators

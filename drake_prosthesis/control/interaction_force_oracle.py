@@ -9,7 +9,17 @@ current domain. With it, the subsystem QP's torque is the one the full model
 would need, so the F_f it assumes is the F_f that torque produces.
 
 This is an oracle of the simulation (it reads the full state and the human's
-gains): only ``id-clf-qp-ff`` uses it, as in the paper.
+gains): ``id-clf-qp-ff`` uses it, as in the paper.
+
+Beyond the paper, ``F_f_affine`` gives the exact F_f as the function of the
+prosthesis torque it is at the current state (``id-clf-qp-ffx``): under the
+human's feedback-linearizing law, itself affine in the u_s it feels
+(``HumanController.torque_response``), eq. 3's λ_h = L u + l makes
+
+    F_f(u_s) = F⁰ + G u_s,
+
+so a QP with J̄_fᵀ(F⁰ + G u_s) in eq. 4 uses the F_f its own torque produces
+(the human reacting within the tick, as a continuous human does).
 """
 
 from __future__ import annotations
@@ -30,8 +40,33 @@ from drake_prosthesis.plant.dynamics import affine_in_torque
 from drake_prosthesis.plant.planar_model import PlanarModel
 
 
+@dc.dataclass(frozen=True)
+class AffineForce:
+    """F_f(u_s) = F0 + G u_s at one state (F0: 3, G: 3 × n_s), and its vector layout
+    on the ``F_f_affine`` port: F0, then G row by row."""
+
+    F0: np.ndarray
+    G: np.ndarray
+
+    def at(self, u_s: np.ndarray) -> np.ndarray:
+        return self.F0 + self.G @ u_s
+
+    def to_vector(self) -> np.ndarray:
+        return np.concatenate([self.F0, self.G.ravel()])
+
+    @classmethod
+    def from_vector(cls, x: np.ndarray) -> AffineForce:
+        x = np.asarray(x, float)
+        return cls(x[:3], x[3:].reshape(3, -1))
+
+    @staticmethod
+    def size(n_s: int) -> int:
+        return 3 * (1 + n_s)
+
+
 class InteractionForceOracle(LeafSystem):
-    """Inputs ``x``, ``domain``; output ``F_f`` under the full-order FL torque.
+    """Inputs ``x``, ``domain``; outputs ``F_f`` under the full-order FL torque and
+    ``F_f_affine`` (``AffineForce``), F_f as a function of u_s under the human's law.
 
     ``model`` is this system's own full-order model; ``constraints`` the plant's
     per domain (``HumanProsthesisPlant.constraints_per_domain``); ``human``
@@ -50,6 +85,9 @@ class InteractionForceOracle(LeafSystem):
         self.x_port = self.DeclareVectorInputPort("x", nq + nv)
         self.domain_port = self.DeclareVectorInputPort("domain", 1)
         self.DeclareVectorOutputPort("F_f", 3, self._calc)
+        self._r, self._s = model.actuator_split()
+        self.DeclareVectorOutputPort("F_f_affine", AffineForce.size(len(self._s)),
+                                     self._calc_affine)
 
     def feedback_linearizing_torque(self, q, v, domain: int) -> tuple[np.ndarray, np.ndarray]:
         """u of all actuators with ÿ = ν for every output; and F_f of eq. 3 under it."""
@@ -66,8 +104,22 @@ class InteractionForceOracle(LeafSystem):
         lam = r.L @ u + r.l
         return u, lam[r.constraints.rows["F_f"]]
 
-    def _calc(self, context, output: BasicVector) -> None:
+    def force_response(self, q, v, domain: int) -> AffineForce:
+        """F_f(u_s) = F0 + G u_s: eq. 3's multiplier under u = (u_r(u_s), u_s), u_r the
+        human's law (``HumanController.torque_response``: u_r = K u_s + k)."""
+        r = affine_in_torque(self.model, self.constraints[domain], q, v)
+        K, k = self.human.torque_response(q, v, domain)
+        rows = r.constraints.rows["F_f"]
+        L_r, L_s = r.L[rows][:, self._r], r.L[rows][:, self._s]
+        return AffineForce(L_r @ k + r.l[rows], L_r @ K + L_s)
+
+    def _qv_domain(self, context):
         x = self.x_port.Eval(context)
         domain = int(round(self.domain_port.Eval(context)[0]))
-        output.SetFromVector(self.feedback_linearizing_torque(
-            x[:self.model.nq], x[self.model.nq:], domain)[1])
+        return x[:self.model.nq], x[self.model.nq:], domain
+
+    def _calc_affine(self, context, output: BasicVector) -> None:
+        output.SetFromVector(self.force_response(*self._qv_domain(context)).to_vector())
+
+    def _calc(self, context, output: BasicVector) -> None:
+        output.SetFromVector(self.feedback_linearizing_torque(*self._qv_domain(context))[1])

@@ -4,15 +4,17 @@ In prosthesis stance (ps) it runs the configured stance law — the
 model-independent ``pd`` baseline or one of the ID-CLF-QP variants of eq.
 8-9 (``id-clf-qp``, ``id-clf-qp-ff``, ``id-clf-qp-fest``, and beyond the paper
 ``id-clf-qp-fest-ri``: +F_est on a subsystem model with the human's inertia
-reflected at the socket, ``control.reflected_inertia``) — and in swing
+reflected at the socket, ``control.reflected_inertia``; ``id-clf-qp-ffx``:
++F_f with the exact F_f consistent with the QP's own torque, F_f(u_s) =
+F⁰ + G u_s from the oracle, simulation-only) — and in swing
 (pns) the swing law (feedback linearization of the knee, or PD). Its
 outputs are held between ticks (a zero-order hold).
 
 It reads only what a prosthesis could: its own state x̄ = (q̄, q̄̇) (from the
 sensor system), the domain (foot switch), the swing phase, the force
 estimator's 𝓕^avg, and — only where a law asks for the exact F_f of eq. 3
-(``id-clf-qp-ff``, and the paper simulation's swing law, ``swing_force:
-exact``) — the F_f oracle's. Which it needs it declares (``force_source``:
+(``id-clf-qp-ff``, ``id-clf-qp-ffx``, and the paper simulation's swing law,
+``swing_force: exact``) — the F_f oracle's. Which it needs it declares (``force_source``:
 ``FORCE_SOURCES``); the Prosthesis diagram wires the F_f input only then.
 
 A QP that OSQP does not solve is solved again with Clarabel
@@ -39,6 +41,7 @@ from pydrake.systems.framework import LeafSystem
 from drake_prosthesis.common.config_io import require_positive
 from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.control.id_clf_qp import IDCLFQP, QPWeights
+from drake_prosthesis.control.interaction_force_oracle import AffineForce
 from drake_prosthesis.control.joint_laws import (
     pd_torque,
     swing_feedback_linearization,
@@ -53,7 +56,8 @@ from drake_prosthesis.hardware.motor import saturate
 from drake_prosthesis.plant.hybrid_plant import PS
 from drake_prosthesis.plant.subsystem import ProsthesisSubsystem
 
-STANCE_LAWS = ("pd", "id-clf-qp", "id-clf-qp-ff", "id-clf-qp-fest", "id-clf-qp-fest-ri")
+STANCE_LAWS = ("pd", "id-clf-qp", "id-clf-qp-ff", "id-clf-qp-fest", "id-clf-qp-fest-ri",
+               "id-clf-qp-ffx")
 SWING_LAWS = ("feedback-linearization", "pd")
 SWING_FORCES = ("exact", "estimate", "none")
 #: Where a law's interaction force comes from: nowhere ("none"), the force
@@ -63,10 +67,12 @@ SWING_FORCES = ("exact", "estimate", "none")
 FORCE_SOURCES = ("none", "estimator", "oracle")
 #: The force each stance law needs (eq. 8: none or exact F_f; eq. 9: 𝓕^est).
 STANCE_FORCE = {"pd": "none", "id-clf-qp": "none", "id-clf-qp-ff": "oracle",
-                "id-clf-qp-fest": "estimator", "id-clf-qp-fest-ri": "estimator"}
-#: The interaction term each QP stance law puts into eq. 4.
+                "id-clf-qp-fest": "estimator", "id-clf-qp-fest-ri": "estimator",
+                "id-clf-qp-ffx": "oracle"}
+#: The interaction term each QP stance law puts into eq. 4 ("exact-affine": J̄_fᵀ(F⁰ +
+#: G u_s), the exact F_f as a function of the QP's own torque, the oracle's ``F_f_affine``).
 STANCE_TERM = {"id-clf-qp": "none", "id-clf-qp-ff": "exact", "id-clf-qp-fest": "estimate",
-               "id-clf-qp-fest-ri": "estimate"}
+               "id-clf-qp-fest-ri": "estimate", "id-clf-qp-ffx": "exact-affine"}
 #: OSQP settings of the -fest-ri QP, whose model carries the human (``QPWeights``).
 REFLECTED_QP = {"scale_dynamics": True, "adaptive_rho_interval": 50, "admm_rho": 1e-3}
 #: The force of each ``swing_force`` setting of the swing feedback linearization.
@@ -210,8 +216,9 @@ class ProsthesisController(LeafSystem):
 
     Inputs: ``x_bar`` (q̄, q̄̇), ``domain``, ``swing_phase`` (τ, τ̇ in pns),
     ``F_hat`` (𝓕^avg), ``F_f`` (exact; declared only when ``force_source`` is
-    "oracle"), and the estimator's ``net_force`` (D̄ q̈̄^est + H̄ − B̄ u_s on the
-    prosthesis's own model; -fest-ri reports the socket force from it) and
+    "oracle"), ``F_f_affine`` (the oracle's ``AffineForce``; -ffx only), and the
+    estimator's ``net_force`` (D̄ q̈̄^est + H̄ − B̄ u_s on the prosthesis's own model;
+    -fest-ri reports the socket force from it) and
     ``estimate_count`` (the residuals in 𝓕^avg; none: the PD fallback).
     Outputs (held): ``u_s``, ``Jh_T_lambda`` (J̄_hᵀ λ̄_h of the last QP, for
     the estimator), ``F_used``, ``F_socket`` (``Command.socket``) and
@@ -251,6 +258,9 @@ class ProsthesisController(LeafSystem):
         # The exact F_f only for a law that needs it: what it cannot see has no port.
         self.F_f_port = (self.DeclareVectorInputPort("F_f", 3)
                          if self.force_source == "oracle" else None)
+        self.F_f_affine_port = (
+            self.DeclareVectorInputPort("F_f_affine", AffineForce.size(nu))
+            if STANCE_TERM.get(config.stance) == "exact-affine" else None)
         self._n_diag = len(diagnostics_fields())
         self._declare_held_state()
 
@@ -340,6 +350,13 @@ class ProsthesisController(LeafSystem):
             return self.F_hat_port.Eval(context)
         return np.zeros(self.nv)
 
+    def _affine_force(self, context, q, v) -> tuple[np.ndarray, np.ndarray]:
+        """J̄_fᵀ F⁰ and J̄_fᵀ G: the interaction term J̄_fᵀ F_f(u_s) as (term at u_s = 0,
+        its derivative in u_s)."""
+        F = AffineForce.from_vector(self.F_f_affine_port.Eval(context))
+        J_f = self.sub.interaction_jacobian(q, v)
+        return J_f.T @ F.F0, J_f.T @ F.G
+
     def _command(self, u: np.ndarray, JtL=None, force=None, socket=None) -> Command:
         zero = np.zeros(self.nv)
         return Command(u, zero if JtL is None else JtL, zero if force is None else force,
@@ -363,8 +380,12 @@ class ProsthesisController(LeafSystem):
             d.fallback = 1.0
             return self._command(self._pd_stance(q, v, d))
         d.estimate_available = float(not no_estimate)
-        force = np.zeros(self.nv) if no_estimate else self._force(context, q, v, which)
-        r = self.qp.solve(q, v, self.gait_ps, force)
+        force_per_u = None
+        if which == "exact-affine":
+            force, force_per_u = self._affine_force(context, q, v)
+        else:
+            force = np.zeros(self.nv) if no_estimate else self._force(context, q, v, which)
+        r = self.qp.solve(q, v, self.gait_ps, force, force_per_u)
         socket = None
         if law == "id-clf-qp-fest-ri":  # the physical socket force, as Fig. 4b compares it
             socket = self.net_force_port.Eval(context) - (r.J_h.T @ r.lam if r.success else 0)
@@ -374,8 +395,13 @@ class ProsthesisController(LeafSystem):
         d.qp_status, d.qp_solve_us = r.status, r.solve_time_s * 1e6
         if not r.success:
             d.qp_failed, d.fallback = 1.0, 1.0
-            return self._command(self._pd_stance(q, v, d), force=force, socket=socket)
+            u = self._pd_stance(q, v, d)
+            if force_per_u is not None:          # the term at the torque applied
+                force = force + force_per_u @ saturate(u, self.u_max)
+            return self._command(u, force=force, socket=socket)
         d.qp_solved = 1.0
+        if force_per_u is not None:              # the term at the QP's torque
+            force = force + force_per_u @ r.u
         return self._command(r.u, r.J_h.T @ r.lam, force, socket)
 
     def _no_estimate(self, context) -> bool:

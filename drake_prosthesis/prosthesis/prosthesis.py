@@ -11,7 +11,9 @@
 Its input ports are what the prosthesis touches: the plant's state ``x``
 and ``domain``, which only its sensors read (ideal sensors: the exact
 subsystem state; hardware: encoders, IMU, foot switch), and — only when the
-controller's ``force_source`` is "oracle" — the exact ``F_f``. Its output
+controller's ``force_source`` is "oracle" — the exact ``F_f`` (and, for a
+controller with that input, ``id-clf-qp-ffx``, ``F_f_affine``: F_f as a
+function of u_s). Its output
 ``u_s`` is the torque at the joints. Every part ticks at the one
 ``ProsthesisConfig.rate_hz``. The controller's ticks (``u_command``,
 ``Jh_T_lambda``, ``F_used``, ``F_socket`` where it has one, ``diagnostics``)
@@ -143,6 +145,8 @@ class Prosthesis(Diagram):
         connect(controller.GetOutputPort("Jh_T_lambda"), estimator.GetInputPort("Jh_T_lambda"))
         if self.force_source == "oracle":
             builder.ExportInput(controller.GetInputPort("F_f"), "F_f")
+        if controller.HasInputPort("F_f_affine"):   # -ffx: F_f as a function of u_s
+            builder.ExportInput(controller.GetInputPort("F_f_affine"), "F_f_affine")
         applied = controller.GetOutputPort("u_s")
         if self.motor is not None:
             connect(applied, self.motor.GetInputPort("u_command"))

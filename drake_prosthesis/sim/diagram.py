@@ -150,7 +150,8 @@ def add_prosthesis(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: G
 
 def add_oracle(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: Gait,
                human: HumanController, prosthesis: Prosthesis) -> InteractionForceOracle:
-    """ID-CLF-QP+F_f: F_f of eq. 3 under the full-order feedback-linearizing torque."""
+    """ID-CLF-QP+F_f: F_f of eq. 3 under the full-order feedback-linearizing torque
+    (and for -ffx F_f as the affine function of u_s it is under the human's law)."""
     n_outputs = len(gait.domain("ps").prosthesis_part().outputs)
     oracle = builder.AddNamedSystem("interaction_force_oracle", InteractionForceOracle(
         PlanarModel(plant.model.urdf), plant.constraints_per_domain(), gait, human,
@@ -158,6 +159,9 @@ def add_oracle(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: Gait,
     for port in ("x", "domain"):
         builder.Connect(plant.GetOutputPort(port), oracle.GetInputPort(port))
     builder.Connect(oracle.GetOutputPort("F_f"), prosthesis.GetInputPort("F_f"))
+    if prosthesis.HasInputPort("F_f_affine"):
+        builder.Connect(oracle.GetOutputPort("F_f_affine"),
+                        prosthesis.GetInputPort("F_f_affine"))
     return oracle
 
 
