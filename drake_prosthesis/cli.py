@@ -149,14 +149,12 @@ def _diagram(args) -> int:
 
 
 def _compare(args) -> int:
-    from drake_prosthesis.experiments.compare import format_claims, format_table, run_compare
+    from drake_prosthesis.experiments.compare import compare_text, run_compare
 
     results, claims = run_compare(args.scenario, args.out / args.scenario, args.steps,
                                   progress=not args.no_progress, workers=args.workers,
                                   rate_hz=args.rate_hz)
-    print(format_table({k: r.summary for k, r in results.items()}))
-    print()
-    print(format_claims(claims))
+    print(compare_text(args.scenario, results, claims, args.steps), end="")
     print(f"\nwrote {args.out / args.scenario}/ (compare.txt, compare.json, figures, logs)")
     return 0 if all(c.passed for c in claims) else 1
 

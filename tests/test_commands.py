@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 from drake_prosthesis.cli import main
-from drake_prosthesis.experiments.compare import VARIANTS
+from drake_prosthesis.experiments.compare import N_TABLE, N_TABLE_KEYS, VARIANTS
 
 
 def test_compare_runs_every_variant_and_reports_the_claims(tmp_path, capsys):
@@ -28,8 +28,38 @@ def test_compare_runs_every_variant_and_reports_the_claims(tmp_path, capsys):
     assert claims["id-clf-qp-fest-ri walks 1 steps"]["passed"]
     assert code == (0 if all(c["passed"] for c in data["claims"]) else 1) == 1
     assert "[PASS] id-clf-qp-ff walks 1 steps" in out
+    # C3 against both exact forces: F_f under the FL torque (-ff), and consistent with
+    # the QP's own torque (-ffx); each with the RMS in Nm and the correlation.
+    for ref in ("-ff", "-ffx"):
+        c3 = claims[f"stance torques of {ref} and id-clf-qp-fest-ri differ <= 5% RMS"]
+        assert 0 <= c3["value"] < 1 and "Nm, correlation" in c3["detail"]
     assert "clf_closed_loop_met_fraction" in (folder / "compare.txt").read_text()
     assert list(folder.glob("*.png")) or list(folder.glob("*.svg"))
+
+
+def test_compare_on_paper_hardware_prints_the_estimator_n_table(tmp_path, capsys):
+    """paper-hardware on one step: the N table has a column per N of ``N_TABLE`` (N = 10
+    is the main -fest-ri run) and a row per key; the N runs stay out of the claims and
+    the main table."""
+    main(["compare", "--scenario", "paper-hardware", "--steps", "1", "--out", str(tmp_path),
+          "--no-progress"])
+    out = capsys.readouterr().out
+    folder = tmp_path / "paper-hardware"
+    assert out.startswith((folder / "compare.txt").read_text())
+    table = (folder / "compare.txt").read_text()
+    table = table[table.index("estimator N table"):].splitlines()
+    assert [f"N = {n}" for n in N_TABLE["paper-hardware"]] == [
+        c.strip() for c in table[1].split("  ") if c.strip()]
+    rows = {line.split()[0]: line.split()[1:] for line in table[2:]}
+    assert list(rows) == list(N_TABLE_KEYS)
+    assert all(len(cells) == len(N_TABLE["paper-hardware"]) for cells in rows.values())
+    ten = json.loads((folder / "id-clf-qp-fest-ri.json").read_text())
+    assert float(rows["rms_stance_knee_deg"][2]) == float(f"{ten['rms_stance_knee_deg']:.4g}")
+    one = json.loads((folder / "id-clf-qp-fest-ri@N=1.json").read_text())
+    assert float(rows["rms_stance_knee_deg"][0]) == float(f"{one['rms_stance_knee_deg']:.4g}")
+    assert one["rms_stance_knee_deg"] != ten["rms_stance_knee_deg"]   # N changes the run
+    assert out.index("estimator N table") > out.index("[PASS]")
+    assert "@N=" not in out[:out.index("estimator N table")]
 
 
 def test_robustness_runs_the_cases_and_writes_the_table(tmp_path, capsys):

@@ -13,6 +13,15 @@ paper's id-clf-qp-fest, the beyond-paper id-clf-qp-fest-ri (the human's
 inertia reflected at the socket) and, with ``rate_hz``, id-clf-qp-fest run
 at that rate ("the paper's condition": a high enough frequency, §III-B;
 ``rate-analysis`` says which).
+
+The torque-similarity claim (C3, "very similar inputs", Fig. 5) is measured
+against two exact-force references: id-clf-qp-ff, as the paper defines it
+(F_f of eq. 3 under the full-order feedback-linearizing torque), and
+id-clf-qp-ffx (the exact F_f consistent with the QP's own torque).
+
+paper-hardware also runs id-clf-qp-fest-ri at each estimator length N of
+``N_TABLE`` (eq. 12's average; the scenario's own N is its main run) and
+writes the N table.
 """
 
 from __future__ import annotations
@@ -31,12 +40,23 @@ from drake_prosthesis.sim.scenarios import ScenarioConfig, load_scenario
 from drake_prosthesis.sim.simulation import SimulationResult, simulate
 
 VARIANTS = {"paper-sim": ("pd", "id-clf-qp", "id-clf-qp-ff", "id-clf-qp-fest",
-                          "id-clf-qp-fest-ri"),
+                          "id-clf-qp-fest-ri", "id-clf-qp-ffx"),
             "paper-hardware": ("pd", "id-clf-qp", "id-clf-qp-fest", "id-clf-qp-fest-ri")}
 #: The estimated-force variants the claims are made for.
 ESTIMATED = ("id-clf-qp-fest", "id-clf-qp-fest-ri")
 #: The name of id-clf-qp-fest run at ``rate_hz`` (the paper's condition).
 PAPER_CONDITION = "id-clf-qp-fest@{rate:g}Hz"
+#: The exact-force references of the torque-similarity claim (C3): F_f under the
+#: feedback-linearizing torque (the paper's -ff), and consistent with the QP's own.
+TORQUE_REFERENCES = ("id-clf-qp-ff", "id-clf-qp-ffx")
+#: The estimator lengths N (eq. 12) of the N table, the variant they are run for, and
+#: the name of each run (the scenario's own N is its main run of that variant).
+N_TABLE = {"paper-hardware": (1, 5, 10, 20)}
+N_TABLE_VARIANT = "id-clf-qp-fest-ri"
+N_VARIANT = N_TABLE_VARIANT + "@N={n}"
+N_TABLE_KEYS = ("steps_completed", "fell", "rms_stance_knee_deg", "force_estimate_nrmse",
+                "force_estimate_nrmse_same_tick", "clf_condition_met_fraction",
+                "clf_closed_loop_met_fraction", "torque_limit_violations", "qp_failures")
 TABLE_KEYS = ("human_timing", "steps_completed", "fell", "rms_stance_knee_deg", "torque_effort",
               "clf_condition_met_fraction", "relaxation_max", "qp_failures",
               "qp_solve_us_median", "torque_limit_violations", "force_estimate_nrmse",
@@ -49,19 +69,35 @@ class Claim:
     text: str
     value: float | None
     passed: bool
+    #: Further measured numbers, printed after the value.
+    detail: str = ""
 
 
-def stance_torque_difference(a: SimulationResult, b: SimulationResult) -> float:
-    """RMS of the stance-torque difference of two runs over their common stance
-    ticks, relative to the RMS of ``a``'s stance torque ("very similar inputs")."""
+@dc.dataclass(frozen=True)
+class TorqueSimilarity:
+    """Two runs' knee torques over their common stance ticks (same tick index)."""
+
+    rms_nm: float          # RMS of the difference
+    relative: float        # rms_nm / RMS of the reference's torque
+    correlation: float     # Pearson's r of the two torque series
+    ticks: int
+
+
+def stance_torque_similarity(a: SimulationResult, b: SimulationResult) -> TorqueSimilarity:
+    """``b``'s stance torque against ``a``'s (the reference), tick by tick over the
+    ticks both are in prosthesis stance ("very similar inputs", C3)."""
     ua, ub = a.logs["u_s"][:, 0], b.logs["u_s"][:, 0]
     da, db = (np.round(diagnostic(r.logs["diagnostics"], "domain")) for r in (a, b))
     n = min(len(ua), len(ub))
     both = (da[:n] == 0) & (db[:n] == 0)
-    if not both.any():
-        return math.nan
-    diff = ua[:n][both] - ub[:n][both]
-    return float(np.sqrt(np.mean(diff**2)) / np.sqrt(np.mean(ua[:n][both] ** 2)))
+    if both.sum() < 2:
+        return TorqueSimilarity(math.nan, math.nan, math.nan, int(both.sum()))
+    ra, rb = ua[:n][both], ub[:n][both]
+    rms = float(np.sqrt(np.mean((ra - rb) ** 2)))
+    correlation = (float(np.corrcoef(ra, rb)[0, 1]) if ra.std() > 0 and rb.std() > 0
+                   else math.nan)
+    return TorqueSimilarity(rms, rms / float(np.sqrt(np.mean(ra**2))), correlation,
+                            int(both.sum()))
 
 
 def estimated_variants(results: dict) -> list[str]:
@@ -97,7 +133,6 @@ def paper_sim_claims(results: dict[str, SimulationResult], steps: int) -> list[C
         x = s[name]
         ratio = (blind["rms_stance_knee_deg"] / x["rms_stance_knee_deg"]
                  if x["rms_stance_knee_deg"] > 0 else math.inf)
-        diff = stance_torque_difference(results["id-clf-qp-ff"], results[name])
         nrmse = x.get("force_estimate_nrmse")
         claims += [
             Claim(f"{name} walks {steps} steps", x["steps_completed"], _walked(x, steps)),
@@ -105,9 +140,24 @@ def paper_sim_claims(results: dict[str, SimulationResult], steps: int) -> list[C
                   x["rms_stance_knee_deg"] <= 1.0),
             Claim(f"id-clf-qp tracks >= 5x worse than {name}, or falls", ratio,
                   blind["fell"] or ratio >= 5.0),
-            Claim(f"stance torques of -ff and {name} differ <= 5% RMS", diff, diff <= 0.05),
+            *_torque_claims(results, name),
             Claim(f"{name} force_estimate_nrmse <= 0.05", nrmse, (nrmse or math.inf) <= 0.05),
             *_qp_claims(name, x, 0.95)]
+    return claims
+
+
+def _torque_claims(results: dict[str, SimulationResult], name: str) -> list[Claim]:
+    """C3 against each exact-force reference run: relative RMS difference <= 5 %
+    (the value), with the RMS in Nm and the correlation in the text."""
+    claims = []
+    for ref in TORQUE_REFERENCES:
+        if ref not in results:
+            continue
+        c = stance_torque_similarity(results[ref], results[name])
+        claims.append(Claim(
+            f"stance torques of {ref.removeprefix('id-clf-qp')} and {name} differ <= 5% RMS",
+            c.relative, c.relative <= 0.05,
+            f"rms {c.rms_nm:.3g} Nm, correlation {c.correlation:.4f}, {c.ticks} ticks"))
     return claims
 
 
@@ -137,11 +187,11 @@ def paper_hardware_claims(results: dict[str, SimulationResult], steps: int) -> l
 CLAIMS = {"paper-sim": paper_sim_claims, "paper-hardware": paper_hardware_claims}
 
 
-def format_table(summaries: dict[str, dict]) -> str:
+def format_table(summaries: dict[str, dict], keys: tuple[str, ...] = TABLE_KEYS) -> str:
     names = list(summaries)
-    width = max(len(k) for k in TABLE_KEYS)
+    width = max(len(k) for k in keys)
     lines = [f"{'':<{width}}  " + "  ".join(f"{n:>15}" for n in names)]
-    for key in TABLE_KEYS:
+    for key in keys:
         cells = []
         for n in names:
             v = summaries[n].get(key)
@@ -154,13 +204,46 @@ def format_claims(claims: list[Claim]) -> str:
     lines = []
     for c in claims:
         value = f"{c.value:.4g}" if isinstance(c.value, float) else str(c.value)
-        lines.append(f"[{'PASS' if c.passed else 'FAIL'}] {c.text}: {value}")
+        detail = f" ({c.detail})" if c.detail else ""
+        lines.append(f"[{'PASS' if c.passed else 'FAIL'}] {c.text}: {value}{detail}")
     return "\n".join(lines)
 
 
+def is_n_variant(name: str) -> bool:
+    """A run of the N table (not one of the compared variants)."""
+    return name.startswith(N_VARIANT.split("{")[0])
+
+
+def format_n_table(scenario: str, results: dict[str, SimulationResult], steps: int) -> str:
+    """The N table: ``N_TABLE_VARIANT`` at each N of ``N_TABLE[scenario]`` (the
+    scenario's own N read from its main run), a column per N."""
+    own = load_scenario(scenario, controller=N_TABLE_VARIANT).prosthesis.estimator_n
+    columns = {f"N = {n}": results[N_TABLE_VARIANT if n == own
+                                   else N_VARIANT.format(n=n)].summary
+               for n in N_TABLE[scenario]}
+    return (f"estimator N table: {N_TABLE_VARIANT} on {scenario}, {steps} steps "
+            f"(eq. 12: the average of N residuals)\n" + format_table(columns, N_TABLE_KEYS))
+
+
+def compare_text(scenario: str, results: dict[str, SimulationResult],
+                 claims: list[Claim], steps: int | None = None) -> str:
+    """What ``compare`` prints and writes to compare.txt: the variants' table, the
+    claims and (where the scenario has one) the N table of ``steps`` (None: the
+    scenario's) steps."""
+    summaries = {k: r.summary for k, r in results.items() if not is_n_variant(k)}
+    text = format_table(summaries) + "\n\n" + format_claims(claims) + "\n"
+    if scenario in N_TABLE:
+        steps = steps if steps is not None else load_scenario(scenario).steps
+        text += "\n" + format_n_table(scenario, results, steps) + "\n"
+    return text
+
+
 def variant_configs(scenario: str, steps: int | None, rate_hz: float | None = None,
-                    command: str = "compare") -> dict[str, ScenarioConfig]:
-    """The scenario's variants (``VARIANTS``), and id-clf-qp-fest at ``rate_hz``."""
+                    command: str = "compare", estimator_ns: tuple[int, ...] = ()
+                    ) -> dict[str, ScenarioConfig]:
+    """The scenario's variants (``VARIANTS``), id-clf-qp-fest at ``rate_hz``, and
+    ``N_TABLE_VARIANT`` at each estimator length of ``estimator_ns`` other than the
+    scenario's own (``N_VARIANT``)."""
     if scenario not in VARIANTS:
         raise UserError(f"{command} knows scenarios {', '.join(VARIANTS)}, not '{scenario}'")
     runs = {name: load_scenario(scenario, controller=name, steps=steps)
@@ -169,6 +252,11 @@ def variant_configs(scenario: str, steps: int | None, rate_hz: float | None = No
         config = load_scenario(scenario, controller="id-clf-qp-fest", steps=steps)
         config.prosthesis.rate_hz = rate_hz
         runs[PAPER_CONDITION.format(rate=rate_hz)] = config
+    for n in estimator_ns:
+        config = load_scenario(scenario, controller=N_TABLE_VARIANT, steps=steps)
+        if n != config.prosthesis.estimator_n:
+            config.prosthesis.estimator_n = n
+            runs[N_VARIANT.format(n=n)] = config
     return runs
 
 
@@ -179,14 +267,16 @@ def run_variant(config: ScenarioConfig) -> SimulationResult:
 
 def simulate_variants(scenario: str, steps: int | None, workers: int = 1,
                       progress: bool = True, command: str = "compare",
-                      rate_hz: float | None = None) -> dict[str, SimulationResult]:
-    """Every variant of ``scenario``, in ``variant_configs`` order: one after another
-    (``workers`` = 1) or on a LocalCluster of ``workers`` processes."""
+                      rate_hz: float | None = None, estimator_ns: tuple[int, ...] = ()
+                      ) -> dict[str, SimulationResult]:
+    """Every variant of ``scenario`` (and the N-table runs of ``estimator_ns``), in
+    ``variant_configs`` order: one after another (``workers`` = 1) or on a
+    LocalCluster of ``workers`` processes."""
     from tqdm import tqdm
 
     if workers < 1:
         raise UserError(f"{command}: --workers must be at least 1, got {workers}")
-    runs = variant_configs(scenario, steps, rate_hz, command)
+    runs = variant_configs(scenario, steps, rate_hz, command, estimator_ns)
     bar = tqdm(total=len(runs), desc=f"{command} {scenario}", disable=not progress,
                file=sys.stderr)
     if workers == 1:
@@ -213,22 +303,23 @@ def simulate_variants(scenario: str, steps: int | None, workers: int = 1,
 def run_compare(scenario: str, out_dir: Path, steps: int | None = None,
                 progress: bool = True, workers: int = 1, rate_hz: float | None = None
                 ) -> tuple[dict[str, SimulationResult], list[Claim]]:
-    """Runs every variant of ``scenario`` (and -fest at ``rate_hz``) on ``workers``
-    processes; writes table, claims, logs and figures."""
+    """Runs every variant of ``scenario`` (-fest at ``rate_hz``, the N table's runs
+    where the scenario has one) on ``workers`` processes; writes table, claims, the
+    N table, logs and figures."""
     # matplotlib (heavy) is loaded only when figures are drawn, not by the CLI parser.
     from drake_prosthesis.viz.figures import comparison_figures
 
-    results = simulate_variants(scenario, steps, workers, progress, rate_hz=rate_hz)
+    results = simulate_variants(scenario, steps, workers, progress, rate_hz=rate_hz,
+                                estimator_ns=N_TABLE.get(scenario, ()))
     for name, result in results.items():
         write_npz(out_dir / f"{name}.npz", result.logs)
         write_json(out_dir / f"{name}.json", result.summary)
     n_steps = steps if steps is not None else load_scenario(scenario).steps
     claims = CLAIMS[scenario](results, n_steps)
     summaries = {k: r.summary for k, r in results.items()}
-    text = format_table(summaries) + "\n\n" + format_claims(claims) + "\n"
-    write_text(out_dir / "compare.txt", text)
+    write_text(out_dir / "compare.txt", compare_text(scenario, results, claims, n_steps))
     write_json(out_dir / "compare.json", {
         "scenario": scenario, "summaries": summaries,
         "claims": [dc.asdict(c) for c in claims]})
-    comparison_figures(results, out_dir)
+    comparison_figures({k: r for k, r in results.items() if not is_n_variant(k)}, out_dir)
     return results, claims
