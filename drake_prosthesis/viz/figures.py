@@ -18,6 +18,7 @@ import numpy as np  # noqa: E402
 from drake_prosthesis.control.prosthesis_controller import diagnostic  # noqa: E402
 
 LABELS = {"pd": "PD", "id-clf-qp": "ID-CLF-QP", "id-clf-qp-ff": "ID-CLF-QP+$F_f$",
+          "id-clf-qp-ffx": "ID-CLF-QP+$F_f(u_s)$",
           "id-clf-qp-fest": r"ID-CLF-QP+$\mathcal{F}^{est}$",
           "id-clf-qp-fest-ri": r"ID-CLF-QP+$\mathcal{F}^{est}$ (reflected inertia)"}
 COMPONENTS = ("$x_B$", "$z_B$", r"$\theta_B$", r"$\theta_{pk}$")
