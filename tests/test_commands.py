@@ -4,8 +4,18 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
+import pytest
+
 from drake_prosthesis.cli import main
-from drake_prosthesis.experiments.compare import N_TABLE, N_TABLE_KEYS, VARIANTS
+from drake_prosthesis.control.prosthesis_controller import Diagnostics, diagnostics_fields
+from drake_prosthesis.experiments.compare import (
+    N_TABLE,
+    N_TABLE_KEYS,
+    VARIANTS,
+    stance_torque_similarity,
+)
+from drake_prosthesis.sim.simulation import SimulationResult
 
 
 def test_compare_runs_every_variant_and_reports_the_claims(tmp_path, capsys):
@@ -35,6 +45,34 @@ def test_compare_runs_every_variant_and_reports_the_claims(tmp_path, capsys):
         assert 0 <= c3["value"] < 1 and "Nm, correlation" in c3["detail"]
     assert "clf_closed_loop_met_fraction" in (folder / "compare.txt").read_text()
     assert list(folder.glob("*.png")) or list(folder.glob("*.svg"))
+
+
+def _walk(stance_ticks: list[int], offset: float = 0.0) -> SimulationResult:
+    """Logs of a walk whose stances last ``stance_ticks`` ticks (τ from 0 to 1 in each,
+    20 swing ticks between) with the knee torque 50 sin(2πτ) + 20 τ + ``offset``."""
+    rows, u = [], []
+    for n in stance_ticks:
+        phases = [(0.0, tau) for tau in np.linspace(0.0, 1.0, n)] + [(1.0, 0.5)] * 20
+        for domain, tau in phases:
+            d = Diagnostics(np.zeros(len(diagnostics_fields())))
+            d.domain, d.tau = domain, tau
+            rows.append(d[:])
+            u.append(50 * np.sin(2 * np.pi * tau) + 20 * tau + offset)
+    return SimulationResult({}, {"diagnostics": np.array(rows), "u_s": np.array(u)[:, None]})
+
+
+def test_torque_similarity_compares_stances_at_equal_phase():
+    """C3 at equal τ: a walk whose stances last 20 % longer (the same torque against τ)
+    is the same input; a constant offset of 5 Nm is an RMS difference of 5 Nm. Tick by
+    tick, the slower walk would already differ within the first stance."""
+    ref = _walk([200, 210, 220])
+    slower = stance_torque_similarity(ref, _walk([240, 252, 264]))
+    assert slower.stances == 3 and slower.samples == 630
+    assert slower.rms_nm < 0.01 and slower.correlation > 0.99999
+    shifted = stance_torque_similarity(ref, _walk([200, 210, 220], offset=5.0))
+    assert shifted.rms_nm == pytest.approx(5.0) and shifted.correlation == pytest.approx(1.0)
+    mid = stance_torque_similarity(ref, _walk([200, 210, 220], offset=5.0), (0.25, 0.75))
+    assert mid.samples == pytest.approx(630 / 2, abs=6)
 
 
 def test_compare_on_paper_hardware_prints_the_estimator_n_table(tmp_path, capsys):

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from drake_prosthesis.cli import main
-from drake_prosthesis.experiments.compare import VARIANTS
+from drake_prosthesis.experiments.compare import MID_STANCE, VARIANTS, stance_torque_similarity
 from drake_prosthesis.sim.scenarios import load_scenario
 from drake_prosthesis.sim.simulation import simulate
 
@@ -122,3 +122,17 @@ def test_reflected_inertia_controller_walks_at_1khz(runs):
     assert s["clf_condition_met_fraction"] >= 0.95
     assert s["qp_failures"] == 0 and s["torque_limit_violations"] == 0
     assert s["force_estimate_nrmse_same_tick"] <= 0.1
+
+
+def test_exact_force_consistent_with_the_qps_torque_gives_the_papers_torque(runs):
+    """-ffx (F_f(u_s) of the QP's own torque) walks as -ff does, with the same stance
+    torque (the paper's F_f under the feedback-linearizing torque is already the one
+    the QP's torque produces when the QP reaches ÿ = ν); so C3 of -fest-ri reads the
+    same against either: mid-stance within 10 % and correlated >= 0.99."""
+    ff, ffx = runs["id-clf-qp-ff"], runs["id-clf-qp-ffx"]
+    assert not ffx.fell and ffx.summary["steps_completed"] >= STEPS
+    assert ffx.summary["rms_stance_knee_deg"] <= 0.5
+    assert stance_torque_similarity(ff, ffx, MID_STANCE).relative <= 0.01
+    for ref in (ff, ffx):
+        c3 = stance_torque_similarity(ref, runs["id-clf-qp-fest-ri"], MID_STANCE)
+        assert c3.relative <= 0.1 and c3.correlation >= 0.99

@@ -36,6 +36,7 @@ import numpy as np
 from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.common.files import write_json, write_npz, write_text
 from drake_prosthesis.control.prosthesis_controller import diagnostic
+from drake_prosthesis.sim.metrics import stance_slices
 from drake_prosthesis.sim.scenarios import ScenarioConfig, load_scenario
 from drake_prosthesis.sim.simulation import SimulationResult, simulate
 
@@ -49,6 +50,9 @@ PAPER_CONDITION = "id-clf-qp-fest@{rate:g}Hz"
 #: The exact-force references of the torque-similarity claim (C3): F_f under the
 #: feedback-linearizing torque (the paper's -ff), and consistent with the QP's own.
 TORQUE_REFERENCES = ("id-clf-qp-ff", "id-clf-qp-ffx")
+#: The mid-stance phases of C3's second set of numbers: without the first ticks of a
+#: stance (the estimated-force laws' PD tick and first estimates) and its last ones.
+MID_STANCE = (0.02, 0.98)
 #: The estimator lengths N (eq. 12) of the N table, the variant they are run for, and
 #: the name of each run (the scenario's own N is its main run of that variant).
 N_TABLE = {"paper-hardware": (1, 5, 10, 20)}
@@ -75,29 +79,53 @@ class Claim:
 
 @dc.dataclass(frozen=True)
 class TorqueSimilarity:
-    """Two runs' knee torques over their common stance ticks (same tick index)."""
+    """One run's stance knee torque against a reference run's at the same phase τ."""
 
     rms_nm: float          # RMS of the difference
     relative: float        # rms_nm / RMS of the reference's torque
     correlation: float     # Pearson's r of the two torque series
-    ticks: int
+    samples: int           # the reference's stance ticks compared
+    stances: int           # the stances compared (the j-th of each run)
 
 
-def stance_torque_similarity(a: SimulationResult, b: SimulationResult) -> TorqueSimilarity:
-    """``b``'s stance torque against ``a``'s (the reference), tick by tick over the
-    ticks both are in prosthesis stance ("very similar inputs", C3)."""
-    ua, ub = a.logs["u_s"][:, 0], b.logs["u_s"][:, 0]
-    da, db = (np.round(diagnostic(r.logs["diagnostics"], "domain")) for r in (a, b))
-    n = min(len(ua), len(ub))
-    both = (da[:n] == 0) & (db[:n] == 0)
-    if both.sum() < 2:
-        return TorqueSimilarity(math.nan, math.nan, math.nan, int(both.sum()))
-    ra, rb = ua[:n][both], ub[:n][both]
-    rms = float(np.sqrt(np.mean((ra - rb) ** 2)))
-    correlation = (float(np.corrcoef(ra, rb)[0, 1]) if ra.std() > 0 and rb.std() > 0
+def _stance_torques(result: SimulationResult) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(τ, u_knee) of each stance of a run, τ strictly increasing (the duplicate
+    first tick of a run dropped)."""
+    diag, u = result.logs["diagnostics"], result.logs["u_s"][:, 0]
+    tau = diagnostic(diag, "tau")
+    stances = []
+    for s in stance_slices(diag):
+        t, x = tau[s], u[s]
+        keep = np.concatenate([[True], np.diff(t) > 0])
+        stances.append((t[keep], x[keep]))
+    return stances
+
+
+def stance_torque_similarity(a: SimulationResult, b: SimulationResult,
+                             tau_window: tuple[float, float] = (-math.inf, math.inf)
+                             ) -> TorqueSimilarity:
+    """``b``'s stance torque against ``a``'s (the reference) at the same phase τ:
+    the j-th stance of each run, ``b``'s torque interpolated at ``a``'s ticks' τ
+    (inside both stances' range and ``tau_window``), pooled over the stances both
+    walked ("very similar inputs", C3; the paper's Fig. 4a plots u against τ).
+    Phase, not time: two walks that track equally well drift apart in time (their
+    stances last a little differently), and tick by tick they soon compare
+    different parts of the gait."""
+    ref, other = [], []
+    pairs = list(zip(_stance_torques(a), _stance_torques(b), strict=False))
+    for (ta, ua), (tb, ub) in pairs:
+        inside = ((ta >= max(tb[0], tau_window[0])) & (ta <= min(tb[-1], tau_window[1])))
+        ref.append(ua[inside])
+        other.append(np.interp(ta[inside], tb, ub))
+    x = np.concatenate(ref) if ref else np.zeros(0)
+    y = np.concatenate(other) if other else np.zeros(0)
+    if len(x) < 2:
+        return TorqueSimilarity(math.nan, math.nan, math.nan, len(x), len(pairs))
+    rms = float(np.sqrt(np.mean((x - y) ** 2)))
+    correlation = (float(np.corrcoef(x, y)[0, 1]) if x.std() > 0 and y.std() > 0
                    else math.nan)
-    return TorqueSimilarity(rms, rms / float(np.sqrt(np.mean(ra**2))), correlation,
-                            int(both.sum()))
+    return TorqueSimilarity(rms, rms / float(np.sqrt(np.mean(x**2))), correlation, len(x),
+                            len(pairs))
 
 
 def estimated_variants(results: dict) -> list[str]:
@@ -147,17 +175,21 @@ def paper_sim_claims(results: dict[str, SimulationResult], steps: int) -> list[C
 
 
 def _torque_claims(results: dict[str, SimulationResult], name: str) -> list[Claim]:
-    """C3 against each exact-force reference run: relative RMS difference <= 5 %
-    (the value), with the RMS in Nm and the correlation in the text."""
+    """C3 against each exact-force reference run: relative RMS difference at equal τ
+    <= 5 % (the value), with the RMS in Nm, the correlation and the same numbers
+    mid-stance (``MID_STANCE``) in the detail."""
     claims = []
     for ref in TORQUE_REFERENCES:
         if ref not in results:
             continue
         c = stance_torque_similarity(results[ref], results[name])
+        mid = stance_torque_similarity(results[ref], results[name], MID_STANCE)
         claims.append(Claim(
             f"stance torques of {ref.removeprefix('id-clf-qp')} and {name} differ <= 5% RMS",
             c.relative, c.relative <= 0.05,
-            f"rms {c.rms_nm:.3g} Nm, correlation {c.correlation:.4f}, {c.ticks} ticks"))
+            f"at equal τ over {c.stances} stances: rms {c.rms_nm:.3g} Nm, correlation "
+            f"{c.correlation:.4f}; {MID_STANCE[0]:g} < τ < {MID_STANCE[1]:g}: "
+            f"{mid.relative:.3g}, rms {mid.rms_nm:.3g} Nm, correlation {mid.correlation:.4f}"))
     return claims
 
 

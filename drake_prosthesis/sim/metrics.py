@@ -44,6 +44,15 @@ def closed_loop_clf_fraction(diag: np.ndarray, period_s: float) -> float | None:
     return float(np.mean(V1 <= V0 * np.exp(-rate * period_s) + CLF_TOLERANCE))
 
 
+def stance_slices(diag: np.ndarray, min_ticks: int = 5) -> list[slice]:
+    """The rows of each stance phase (contiguous ps ticks), in order; shorter ones
+    (fewer than ``min_ticks``) are left out."""
+    ps = (np.round(diagnostic(diag, "domain")) == PS).astype(int)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], ps, [0]])))
+    return [slice(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2], strict=True)
+            if b - a >= min_ticks]
+
+
 def stance_recovery(diag: np.ndarray, threshold_rad: float = math.radians(1.0)) -> dict:
     """Per stance phase that starts off the trajectory (error ≥ ``threshold_rad``
     after the first tick): the fraction of the stance elapsed before the knee
