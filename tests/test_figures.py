@@ -18,11 +18,12 @@ from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.experiments.figures_command import load_results, paper_figures, run_variants
 
 #: Stem → axes: Fig. 3's four outputs, Fig. 4b's four force components, Fig. 5
-#: against time: one panel per controller but -ff, Fig. 6: V̇ and the torque.
+#: against time: one panel per controller but -ff and -ffx, Fig. 6: V̇ and the torque.
 EXPECTED_AXES = {"fig3_gait_fit": 4, "fig4a_stance_knee_torque": 1, "fig4b_force_estimate": 4,
                  "fig5_knee_tracking": 1, "fig5_hardware_knee_tracking": 4,
                  "fig6_clf_condition": 2}
-CONTROLLERS = ("pd", "id-clf-qp", "id-clf-qp-ff", "id-clf-qp-fest", "id-clf-qp-fest-ri")
+CONTROLLERS = ("pd", "id-clf-qp", "id-clf-qp-ff", "id-clf-qp-fest", "id-clf-qp-fest-ri",
+               "id-clf-qp-ffx")
 
 
 @pytest.fixture(scope="module")

@@ -115,8 +115,9 @@ def _shade_swing(ax, t: np.ndarray, domain: np.ndarray) -> None:
 
 
 def fig5_hardware_tracking(results: dict, out_dir: Path, window_s: float = 3.0) -> list[Path]:
-    """Knee tracking against time per stance controller; pns shaded (Fig. 5, hardware)."""
-    names = [n for n in results if n != "id-clf-qp-ff"]
+    """Knee tracking against time per stance controller but the simulation-only exact-force
+    ones; pns shaded (Fig. 5, hardware)."""
+    names = [n for n in results if n not in ("id-clf-qp-ff", "id-clf-qp-ffx")]
     fig, axes = plt.subplots(len(names), 1, figsize=(6, 2.2 * len(names)), sharex=True,
                              squeeze=False)
     for ax, name in zip(axes[:, 0], names, strict=True):
