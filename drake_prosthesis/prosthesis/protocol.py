@@ -20,7 +20,9 @@ The system it returns is a Drake ``LeafSystem`` that
   (1: 0 = prosthesis stance ps, 1 = swing pns, the foot switch),
   ``swing_phase`` (2: τ, τ̇ in swing), ``F_hat`` (nv: the estimator's
   𝓕^avg, eq. 12) and, only when ``force_source == "oracle"``, ``F_f`` (3:
-  the exact interaction force of eq. 3, a simulation-only signal);
+  the exact interaction force of eq. 3, a simulation-only signal) and, if it
+  declares one, ``F_f_affine`` (F_f as the affine function of u_s it is,
+  ``control.interaction_force_oracle.AffineForce``);
 * has the outputs ``u_s`` (nu: the torque command), ``Jh_T_lambda`` (nv:
   J̄_hᵀλ̄_h of its QP, which the estimator's eq. 11 subtracts; zero without
   one), ``F_used`` (nv: the interaction term its law assumed, zero if none)
