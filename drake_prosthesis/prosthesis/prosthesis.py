@@ -11,7 +11,9 @@
 Its input ports are what the prosthesis touches: the plant's state ``x``
 and ``domain``, which only its sensors read (ideal sensors: the exact
 subsystem state; hardware: encoders, IMU, foot switch), and — only when the
-controller's ``force_source`` is "oracle" — the exact ``F_f``. Its output
+controller's ``force_source`` is "oracle" — the exact ``F_f`` (and, for a
+controller with that input, ``id-clf-qp-ffx``, ``F_f_affine``: F_f as a
+function of u_s). Its output
 ``u_s`` is the torque at the joints. Every part ticks at the one
 ``ProsthesisConfig.rate_hz``. The controller's ticks (``u_command``,
 ``Jh_T_lambda``, ``F_used``, ``F_socket`` where it has one, ``diagnostics``)
@@ -177,6 +179,8 @@ class Prosthesis(Diagram):
             builder.ExportInput(self.load_cell.GetInputPort("F_f"), SOCKET_WRENCH)
             for port in ("F_measured", "samples"):
                 connect(self.load_cell.GetOutputPort(port), estimator.GetInputPort(port))
+        if controller.HasInputPort("F_f_affine"):   # -ffx: F_f as a function of u_s
+            builder.ExportInput(controller.GetInputPort("F_f_affine"), "F_f_affine")
         applied = controller.GetOutputPort("u_s")
         if self.motor is not None:
             connect(applied, self.motor.GetInputPort("u_command"))
