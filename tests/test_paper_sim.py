@@ -131,13 +131,19 @@ def test_reflected_inertia_controller_walks_at_1khz(runs):
     assert s["force_estimate_nrmse_same_tick"] <= 0.1
 
 
-def test_exact_force_consistent_with_the_qps_torque_gives_the_papers_torque(runs):
+@pytest.fixture(scope="module")
+def ffx_run():
+    """-ffx over 6 steps (its QP is slower for OSQP; its stances pair with -ff's first)."""
+    return simulate(load_scenario("paper-sim", controller="id-clf-qp-ffx", steps=6))
+
+
+def test_exact_force_consistent_with_the_qps_torque_gives_the_papers_torque(runs, ffx_run):
     """-ffx (F_f(u_s) of the QP's own torque) walks as -ff does, with the same stance
     torque (the paper's F_f under the feedback-linearizing torque is already the one
     the QP's torque produces when the QP reaches ÿ = ν); so C3 of -fest-ri reads the
     same against either: mid-stance within 10 % and correlated >= 0.99."""
-    ff, ffx = runs["id-clf-qp-ff"], runs["id-clf-qp-ffx"]
-    assert not ffx.fell and ffx.summary["steps_completed"] >= STEPS
+    ff, ffx = runs["id-clf-qp-ff"], ffx_run
+    assert not ffx.fell and ffx.summary["steps_completed"] >= 6
     assert ffx.summary["rms_stance_knee_deg"] <= 0.5
     assert stance_torque_similarity(ff, ffx, MID_STANCE).relative <= 0.01
     for ref in (ff, ffx):
