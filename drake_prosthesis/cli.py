@@ -162,7 +162,7 @@ def _compare(args) -> int:
                                   rate_hz=args.rate_hz)
     print(compare_text(args.scenario, results, claims, args.steps), end="")
     print(f"\nwrote {args.out / args.scenario}/ (compare.txt, compare.json, figures, logs)")
-    return 0 if all(c.passed for c in claims) else 1
+    return 0 if all(c.passed is not False for c in claims) else 1
 
 
 def _figures(args) -> int:

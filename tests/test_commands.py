@@ -129,3 +129,33 @@ def test_robustness_rejects_an_unknown_case(tmp_path, capsys):
     assert main(["robustness", "--cases", "earthquake", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
     assert "unknown case 'earthquake'" in err and len(err.splitlines()) == 1
+
+
+def test_a_recovery_claim_with_no_stance_off_the_trajectory_is_not_applicable():
+    """C6 (recovering within a stance that starts off the trajectory) cannot pass or fail
+    on a run whose stances all start on it: N/A, and not counted against the exit code."""
+    from types import SimpleNamespace
+
+    from drake_prosthesis.experiments.compare import format_claims, paper_hardware_claims
+
+    def run(**summary):
+        base = dict(steps_completed=20, fell=False, rms_stance_knee_deg=1.0,
+                    clf_condition_met_fraction=1.0, qp_failures=0, torque_limit_violations=0)
+        return SimpleNamespace(summary={**base, **summary})
+
+    def recovery_claim(fest_ri):
+        results = {"pd": run(rms_stance_knee_deg=2.0), "id-clf-qp": run(rms_stance_knee_deg=50.0),
+                   "id-clf-qp-fest-ri": fest_ri}
+        return [c for c in paper_hardware_claims(results, 20) if "recover" in c.text
+                or "off the trajectory" in c.text][0]
+
+    none = recovery_claim(run(stances_starting_off_trajectory=0))
+    assert none.passed is None and "[N/A ]" in format_claims([none])
+    recovered = recovery_claim(run(stances_starting_off_trajectory=2,
+                                   stance_recovery_fraction_max=0.1))
+    assert recovered.passed is True
+    never = recovery_claim(run(stances_starting_off_trajectory=2,
+                               stance_recovery_fraction_max=1.0))
+    assert never.passed is False
+    fell = recovery_claim(run(stances_starting_off_trajectory=0, fell=True, steps_completed=3))
+    assert fell.passed is False

@@ -76,7 +76,8 @@ TABLE_KEYS = ("human_timing", "steps_completed", "fell", "rms_stance_knee_deg", 
 class Claim:
     text: str
     value: float | None
-    passed: bool
+    #: None: the run gave the claim nothing to test (printed N/A, not counted).
+    passed: bool | None
     #: Further measured numbers, printed after the value.
     detail: str = ""
 
@@ -212,10 +213,14 @@ def paper_hardware_claims(results: dict[str, SimulationResult], steps: int) -> l
             claims.append(Claim(f"{name} tracks better than {other} (rms ratio)", ratio,
                                 ratio > 1.0 and _walked(x, steps)))
         recovery = x.get("stance_recovery_fraction_max")
+        off = x.get("stances_starting_off_trajectory", 0)
         claims += [
             Claim(f"{name} knee error < 1 deg within this fraction of every stance "
                   "that starts off the trajectory", recovery,
-                  recovery is not None and recovery < 1.0 and _walked(x, steps)),
+                  (None if recovery is None and not off and _walked(x, steps) else
+                   recovery is not None and recovery < 1.0 and _walked(x, steps)),
+                  "no stance started off the trajectory: nothing to recover"
+                  if recovery is None and not off else ""),
             *_qp_claims(name, x, 0.9)]
     return claims
 
@@ -241,7 +246,8 @@ def format_claims(claims: list[Claim]) -> str:
     for c in claims:
         value = f"{c.value:.4g}" if isinstance(c.value, float) else str(c.value)
         detail = f" ({c.detail})" if c.detail else ""
-        lines.append(f"[{'PASS' if c.passed else 'FAIL'}] {c.text}: {value}{detail}")
+        mark = "N/A " if c.passed is None else "PASS" if c.passed else "FAIL"
+        lines.append(f"[{mark}] {c.text}: {value}{detail}")
     return "\n".join(lines)
 
 
