@@ -27,8 +27,9 @@ import collections
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import ValueProducer
 
+from drake_prosthesis.estimation.force_source import ForceSource
 from drake_prosthesis.models.names import PS
 from drake_prosthesis.plant.planar_model import PlanarModel
 
@@ -55,7 +56,7 @@ class _History:
         self.residuals: collections.deque = collections.deque(maxlen=n)
 
 
-class ForceEstimator(LeafSystem):
+class ForceEstimator(ForceSource):
     """Residual-dynamics estimator, updated at the controller's rate.
 
     Inputs: ``x_bar`` (q̄, q̄̇ as the prosthesis measures them), ``u_s`` and
@@ -76,18 +77,12 @@ class ForceEstimator(LeafSystem):
 
     def __init__(self, model: PlanarModel, period_s: float, n_average: int,
                  socket_model: PlanarModel | None = None, settle_samples: int = 0):
-        super().__init__()
         if n_average < 1:
             raise ValueError("n_average must be >= 1")
+        super().__init__(model)
         self.model, self.period, self.n = model, period_s, n_average
         self.settle = settle_samples
         self.socket_model = socket_model
-        nq, nv, nu = model.nq, model.nv, model.B.shape[1]
-        self.nq, self.nv = nq, nv
-        self.x_port = self.DeclareVectorInputPort("x_bar", nq + nv)
-        self.u_port = self.DeclareVectorInputPort("u_s", nu)
-        self.JtL_port = self.DeclareVectorInputPort("Jh_T_lambda", nv)
-        self.domain_port = self.DeclareVectorInputPort("domain", 1)
         self._history = self.DeclareAbstractState(AbstractValue.Make(_History(n_average)))
         # 𝓕_{k−1}, computed once per tick and shared by the output and the update.
         self._newest_cache = self.DeclareCacheEntry(
@@ -95,12 +90,7 @@ class ForceEstimator(LeafSystem):
                 allocate=lambda: AbstractValue.Make(None),
                 calc=lambda context, value: value.set_value(self._newest(context))))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, 0.0, self._update)
-        self.DeclareVectorOutputPort("F_hat", nv, lambda c, o: o.SetFromVector(
-            self._average(c)[:nv]))
-        self.DeclareVectorOutputPort("net_force", nv, lambda c, o: o.SetFromVector(
-            self._average(c)[-nv:]))
-        self.DeclareVectorOutputPort("count", 1, lambda c, o: o.SetFromVector(
-            [len(self._current_residuals(c))]))
+        self._declare_outputs(self._average, lambda c: len(self._current_residuals(c)))
 
     def _history_of(self, context) -> _History:
         return context.get_abstract_state(int(self._history)).get_value()

@@ -24,15 +24,16 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import ValueProducer
 
+from drake_prosthesis.estimation.force_source import ForceSource
 from drake_prosthesis.models.names import PS
 from drake_prosthesis.plant.dynamics import solve_constrained
 from drake_prosthesis.plant.planar_model import PlanarModel
 from drake_prosthesis.plant.subsystem import ProsthesisSubsystem
 
 
-class LoadCellForce(LeafSystem):
+class LoadCellForce(ForceSource):
     """Inputs ``x_bar``, ``u_s``, ``Jh_T_lambda``, ``domain`` (the estimators'),
     ``F_measured`` and ``samples`` (the load cell's); outputs ``F_hat``
     (J̄_fᵀ F_f^meas), ``net_force``, ``count`` (1 once the cell has sent a
@@ -40,25 +41,15 @@ class LoadCellForce(LeafSystem):
     """
 
     def __init__(self, model: PlanarModel):
-        super().__init__()
+        super().__init__(model)
         self.sub = ProsthesisSubsystem(model)
-        nq, nv, nu = model.nq, model.nv, model.B.shape[1]
-        self.nq, self.nv = nq, nv
-        self.x_port = self.DeclareVectorInputPort("x_bar", nq + nv)
-        self.u_port = self.DeclareVectorInputPort("u_s", nu)
-        self.JtL_port = self.DeclareVectorInputPort("Jh_T_lambda", nv)
-        self.domain_port = self.DeclareVectorInputPort("domain", 1)
+        nv = self.nv
         self.F_port = self.DeclareVectorInputPort("F_measured", 3)
         self.samples_port = self.DeclareVectorInputPort("samples", 1)
         self._cache = self.DeclareCacheEntry("F_hat and net force", ValueProducer(
             allocate=lambda: AbstractValue.Make(np.zeros(2 * nv)),
             calc=lambda context, value: value.set_value(self._calc(context))))
-        self.DeclareVectorOutputPort("F_hat", nv, lambda c, o: o.SetFromVector(
-            self._cache.Eval(c)[:nv]))
-        self.DeclareVectorOutputPort("net_force", nv, lambda c, o: o.SetFromVector(
-            self._cache.Eval(c)[nv:]))
-        self.DeclareVectorOutputPort("count", 1, lambda c, o: o.SetFromVector(
-            [float(self._available(c))]))
+        self._declare_outputs(self._cache.Eval, lambda c: float(self._available(c)))
 
     def _available(self, context) -> bool:
         return (self.samples_port.Eval(context)[0] >= 1

@@ -52,9 +52,10 @@ import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import ValueProducer
 
 from drake_prosthesis.common.config_io import require_positive
+from drake_prosthesis.estimation.force_source import ForceSource
 from drake_prosthesis.models.names import PS
 from drake_prosthesis.plant.planar_model import PlanarModel
 
@@ -121,7 +122,7 @@ class _ObserverState:
     estimate: np.ndarray | None = None
 
 
-class MomentumObserver(LeafSystem):
+class MomentumObserver(ForceSource):
     """Generalized-momentum observer, updated at the controller's rate.
 
     Inputs: ``x_bar``, ``u_s`` and ``Jh_T_lambda`` of the controller's last
@@ -134,18 +135,12 @@ class MomentumObserver(LeafSystem):
 
     def __init__(self, model: PlanarModel, period_s: float, cutoff_hz: float,
                  socket_model: PlanarModel | None = None, settle_samples: int = 0):
-        super().__init__()
         if not cutoff_hz > 0:
             raise ValueError("cutoff_hz must be > 0")
+        super().__init__(model)
         self.model, self.period, self.cutoff_hz = model, period_s, cutoff_hz
         self.socket_model = socket_model
         self.settle = settle_samples
-        nq, nv, nu = model.nq, model.nv, model.B.shape[1]
-        self.nq, self.nv = nq, nv
-        self.x_port = self.DeclareVectorInputPort("x_bar", nq + nv)
-        self.u_port = self.DeclareVectorInputPort("u_s", nu)
-        self.JtL_port = self.DeclareVectorInputPort("Jh_T_lambda", nv)
-        self.domain_port = self.DeclareVectorInputPort("domain", 1)
         self._state = self.DeclareAbstractState(AbstractValue.Make(_ObserverState()))
         # This tick's observer state, computed once and shared by the outputs and the update.
         self._next_cache = self.DeclareCacheEntry(
@@ -153,12 +148,7 @@ class MomentumObserver(LeafSystem):
                 allocate=lambda: AbstractValue.Make(_ObserverState()),
                 calc=lambda context, value: value.set_value(self._next(context))))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, 0.0, self._update)
-        self.DeclareVectorOutputPort("F_hat", nv, lambda c, o: o.SetFromVector(
-            self._estimate(c)[:nv]))
-        self.DeclareVectorOutputPort("net_force", nv, lambda c, o: o.SetFromVector(
-            self._estimate(c)[nv:]))
-        self.DeclareVectorOutputPort("count", 1, lambda c, o: o.SetFromVector(
-            [self._next_cache.Eval(c).count]))
+        self._declare_outputs(self._estimate, lambda c: self._next_cache.Eval(c).count)
 
     def _stored(self, context) -> _ObserverState:
         return context.get_abstract_state(int(self._state)).get_value()
