@@ -243,4 +243,4 @@ def test_full_detail_keeps_every_logger(tmp_path):
     nodes, _ = _nodes_and_edges((tmp_path / "paper-sim-full.dot").read_text())
     loggers = {n for n in nodes if n.startswith("s_log_")}
     # 13: with the F_socket log of paper-sim's id-clf-qp-fest-ri
-    assert len(loggers) == 13 and {"s_force_truth", "s_true_state", "s_scene_graph"} <= nodes
+    assert len(loggers) == 14 and {"s_force_truth", "s_true_state", "s_scene_graph"} <= nodes
