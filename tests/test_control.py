@@ -133,7 +133,18 @@ def test_human_delay_line_acts_on_the_sample_seen_delay_s_earlier(full_sim):
         assert human.GetOutputPort("u_r").Eval(context) == pytest.approx(expected)
 
 
-@pytest.mark.parametrize("rate, delay", [(0.0, 0.01), (1000.0, -0.01), (1000.0, float("nan"))])
-def test_human_delay_needs_a_sampled_human_and_a_finite_delay(rate, delay):
-    with pytest.raises(UserError):
+@pytest.mark.parametrize("rate, delay, message", [
+    (0.0, 0.01, "human.delay_s needs rate_hz > 0 (the delay line samples at the human's rate)"),
+    (1000.0, -0.01, "human.delay_s must be a finite number >= 0, got -0.01"),
+    (1000.0, float("nan"), "human.delay_s must be a finite number >= 0, got nan")])
+def test_human_delay_needs_a_sampled_human_and_a_finite_delay(rate, delay, message):
+    with pytest.raises(UserError) as err:
         HumanControlConfig(rate_hz=rate, delay_s=delay).validate("human.")
+    assert str(err.value) == message
+
+
+@pytest.mark.parametrize("rate, delay, text", [
+    (0.0, 0.0, "continuous"), (1.0, 0.0, "held at 1 Hz"), (1000.0, 0.0, "held at 1000 Hz"),
+    (500.0, 0.0061, "held at 500 Hz, 6 ms delay")])   # whole periods: 3.05 → 3 of 2 ms
+def test_human_timing_description(rate, delay, text):
+    assert HumanControlConfig(rate_hz=rate, delay_s=delay).describe() == text

@@ -12,12 +12,18 @@ import dataclasses as dc
 
 import numpy as np
 import pytest
+from pydrake.solvers import OsqpSolver
 from pydrake.systems.analysis import Simulator
 
 from conftest import care_by_hand, random_state
 from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.control.human_controller import HumanControlConfig, HumanController
-from drake_prosthesis.control.id_clf_qp import IDCLFQP, QPWeights
+from drake_prosthesis.control.id_clf_qp import (
+    FALLBACK_SOLVED,
+    IDCLFQP,
+    OSQP_SOLVED,
+    QPWeights,
+)
 from drake_prosthesis.control.interaction_force_oracle import InteractionForceOracle
 from drake_prosthesis.control.joint_laws import (
     pd_torque,
@@ -25,11 +31,16 @@ from drake_prosthesis.control.joint_laws import (
     swing_outputs,
 )
 from drake_prosthesis.control.prosthesis_controller import (
+    REFLECTED_QP,
     STANCE_LAWS,
     Diagnostics,
     ProsthesisControlConfig,
     ProsthesisController,
     force_source,
+)
+from drake_prosthesis.control.reflected_inertia import (
+    ReflectedHumanModel,
+    ReflectedInertiaConfig,
 )
 from drake_prosthesis.control.res_clf import RESCLF
 from drake_prosthesis.estimation.force_estimator import ForceEstimator
@@ -39,6 +50,7 @@ from drake_prosthesis.gait.outputs import output_terms
 from drake_prosthesis.hardware.faults import Fault, FaultConfig, InjectedSoftwareFault
 from drake_prosthesis.plant.dynamics import solve_constrained
 from drake_prosthesis.plant.hybrid_plant import PNS, PS, HumanProsthesisPlant
+from drake_prosthesis.plant.planar_model import PlanarModel
 from drake_prosthesis.plant.subsystem import ProsthesisSubsystem
 
 U_MAX = 120.0
@@ -607,3 +619,248 @@ def test_force_source_is_the_most_any_law_needs_and_only_the_oracle_gets_f_f(
     ctrl = Tick(sub_sim, stance=stance, swing=swing, swing_force=swing_force).ctrl
     assert ctrl.force_source == source
     assert ctrl.HasInputPort("F_f") == (source == "oracle")
+
+
+# --- what the run after festri and perf15 left alive ----------------------------------
+def _reflected_sub(sub_sim, full_sim, **config) -> ProsthesisSubsystem:
+    return ProsthesisSubsystem(ReflectedHumanModel(
+        sub_sim.urdf, full_sim, GAIT.domain("ps"), ReflectedInertiaConfig(**config)))
+
+
+class _SpySolver:
+    """OSQP, recording the initial guess of each solve."""
+
+    def __init__(self):
+        self.solver, self.guesses = OsqpSolver(), []
+
+    def Solve(self, prog, guess, options):  # noqa: N802 (Drake's name)
+        self.guesses.append(None if guess is None else np.array(guess))
+        return self.solver.Solve(prog, guess, options)
+
+
+def _x_of(r) -> np.ndarray:
+    return np.concatenate([r.qdd, r.u, r.lam, [r.delta]])
+
+
+def test_qp_warm_start_starts_from_the_last_solved_tick_only(sub_sim):
+    """``warm_start``: OSQP starts from the last solved tick's Υ, from nothing after a
+    tick it did not solve; off, always from nothing."""
+    q, v = _stance_state(sub_sim)
+    g = GAIT.domain("ps").prosthesis_part()
+    F = np.zeros(sub_sim.nv)
+    for warm in (True, False):
+        qp = IDCLFQP(ProsthesisSubsystem(sub_sim), RESCLF(1, 0.05), np.array([U_MAX]),
+                     QPWeights(warm_start=warm))
+        spy = qp.solver = _SpySolver()
+        first = qp.solve(q, v, g, F)
+        second = qp.solve(q, v + 0.1, g, F)
+        assert first.success and second.success
+        assert spy.guesses[0] is None
+        if warm:
+            assert spy.guesses[1] == pytest.approx(_x_of(first), abs=0)
+        else:
+            assert spy.guesses[1] is None
+    qp.weights = QPWeights(warm_start=True, max_iter=1)
+    qp.options.SetOption(OsqpSolver.id(), "max_iter", 1)
+    qp._last_x = None
+    spy.guesses.clear()
+    assert not qp.solve(q, v, g, F).success          # not solved: x is not kept
+    qp.options.SetOption(OsqpSolver.id(), "max_iter", 20000)
+    assert qp.solve(q, v, g, F).success and spy.guesses == [None, None]
+
+
+def test_an_unsolved_osqp_tick_is_solved_by_the_clarabel_fallback(sub_sim):
+    """OSQP stopped after one iteration: without the fallback the tick fails; with it,
+    Clarabel solves the same program (FALLBACK_SOLVED) to OSQP's converged optimum, and
+    a tick OSQP solves is OSQP's (the fallback is not run)."""
+    q, v = _stance_state(sub_sim)
+    g = GAIT.domain("ps").prosthesis_part()
+    F = np.zeros(sub_sim.nv)
+
+    def qp(**weights):
+        return IDCLFQP(ProsthesisSubsystem(sub_sim), RESCLF(1, 0.05), np.array([U_MAX]),
+                       QPWeights(**weights)).solve(q, v, g, F)
+
+    converged = qp(fallback_solver=True)
+    assert converged.status == OSQP_SOLVED
+    assert not qp(max_iter=1).success
+    fallback = qp(max_iter=1, fallback_solver=True)
+    assert fallback.success and fallback.status == FALLBACK_SOLVED
+    assert fallback.u == pytest.approx(converged.u, rel=1e-5)
+    assert _x_of(fallback) == pytest.approx(_x_of(converged), rel=1e-4, abs=1e-4)
+    assert 0.0 < fallback.solve_time_s < 5.0
+
+
+@pytest.mark.parametrize("stance", ["id-clf-qp-fest", "id-clf-qp-fest-ri"])
+def test_controller_passes_its_qp_settings_to_the_qp(sub_sim, full_sim, stance):
+    """qp_sigma, qp_rho, qp_max_iter, qp_warm_start, qp_fallback_solver reach the QP;
+    -fest-ri's QP also takes REFLECTED_QP's OSQP settings, the others do not."""
+    config = ProsthesisControlConfig(stance=stance, qp_sigma=3e-6, qp_rho=2e3, qp_max_iter=777,
+                                     qp_warm_start=True, qp_fallback_solver=False)
+    ctrl = ProsthesisController(ProsthesisSubsystem(sub_sim), GAIT, np.array([U_MAX]), config,
+                                stance_subsystem=_reflected_sub(sub_sim, full_sim))
+    w = ctrl.qp.weights
+    assert (w.sigma, w.rho, w.max_iter, w.warm_start, w.fallback_solver) == (
+        3e-6, 2e3, 777, True, False)
+    reflected = {key: getattr(w, key) for key in REFLECTED_QP}
+    if stance == "id-clf-qp-fest-ri":
+        assert reflected == REFLECTED_QP
+    else:
+        assert reflected == {key: getattr(QPWeights(), key) for key in REFLECTED_QP}
+
+
+class _RITick(Tick):
+    """A -fest-ri controller (the reflected model in its QP) with its estimator inputs."""
+
+    def __init__(self, sub_sim, full_sim, **config):
+        self.config = dc.replace(ProsthesisControlConfig(), stance="id-clf-qp-fest-ri", **config)
+        self.stance_sub = _reflected_sub(sub_sim, full_sim, **(
+            {"zero_prior": True} if self.config.reflected_inertia.zero_prior else {}))
+        self.ctrl = ProsthesisController(ProsthesisSubsystem(sub_sim), GAIT, np.array([U_MAX]),
+                                         self.config, stance_subsystem=self.stance_sub)
+        self.model = sub_sim
+        self.simulator = Simulator(self.ctrl)
+        self.context = self.simulator.get_mutable_context()
+        self.F_hat = np.array([3.0, -200.0, 4.0, 1.0])
+        self.net = np.array([-30.0, 700.0, 8.0, -2.0])
+        self.F_f = np.zeros(3)                     # not an input of -fest-ri
+        self.set(*_stance_state(sub_sim), PS)
+        self.count(1)
+
+    def count(self, n: int) -> None:
+        port = self.ctrl.GetInputPort
+        port("net_force").FixValue(self.context, self.net)
+        port("estimate_count").FixValue(self.context, [float(n)])
+
+    def run(self, t: float = 0.0) -> dict:
+        out = super().run(t)
+        out["F_socket"] = self.ctrl.GetOutputPort("F_socket").Eval(self.context).copy()
+        return out
+
+
+def test_fest_ri_tick_solves_the_reflected_qp_and_reports_the_socket_force(sub_sim, full_sim):
+    """-fest-ri: PD until the estimator holds a residual (count ≥ 1); then the QP on the
+    reflected model with 𝓕 = F_hat, and F_socket = net_force − J̄_hᵀ λ̄_h of that QP
+    (so that J̄_hᵀ λ̄_h + F_socket is the net force); on a failed QP, net_force."""
+    tick = _RITick(sub_sim, full_sim)
+    q, v = _stance_state(sub_sim)
+    g = GAIT.domain("ps").prosthesis_part()
+    pd = _pd(sub_sim, q, v, tick.config.pd_kp, tick.config.pd_kd)[0]
+    assert tick.run()["d"].fallback == 1.0                    # the first tick of a stance
+    tick.count(0)
+    r = tick.run(1e-3)
+    assert r["d"].fallback == 1.0 and r["u_s"] == pytest.approx(pd)
+    tick.count(1)
+    r = tick.run(2e-3)
+    qp = IDCLFQP(tick.stance_sub, tick.ctrl.clf, np.array([U_MAX]),
+                 tick.ctrl.qp.weights).solve(q, v, g, tick.F_hat)
+    assert qp.success and r["d"].qp_solved == 1.0 and r["d"].estimate_available == 1.0
+    assert r["u_s"] == pytest.approx(np.clip(qp.u, -U_MAX, U_MAX), rel=1e-6)
+    assert r["F_used"] == pytest.approx(tick.F_hat)
+    assert r["F_socket"] == pytest.approx(tick.net - qp.J_h.T @ qp.lam, rel=1e-6, abs=1e-4)
+    assert r["F_socket"] + r["Jh_T_lambda"] == pytest.approx(tick.net, rel=1e-6, abs=1e-4)
+    failing = _RITick(sub_sim, full_sim, qp_max_iter=1, qp_fallback_solver=False)
+    failing.run()
+    r = failing.run(1e-3)
+    assert r["d"].qp_failed == 1.0 and r["u_s"] == pytest.approx(pd)
+    assert r["F_socket"] == pytest.approx(failing.net) and r["F_used"] == pytest.approx(
+        failing.F_hat)
+
+
+def test_fest_ri_zero_prior_solves_the_first_tick_with_no_force(sub_sim, full_sim):
+    """reflected_inertia.zero_prior: the first tick of a stance is the reflected QP with
+    𝓕 = 0 (not PD); other laws ignore the setting (their first tick is PD)."""
+    ri = dc.replace(ReflectedInertiaConfig(), zero_prior=True)
+    tick = _RITick(sub_sim, full_sim, reflected_inertia=ri)
+    q, v = _stance_state(sub_sim)
+    r = tick.run()
+    qp = IDCLFQP(tick.stance_sub, tick.ctrl.clf, np.array([U_MAX]), tick.ctrl.qp.weights).solve(
+        q, v, GAIT.domain("ps").prosthesis_part(), np.zeros(sub_sim.nv))
+    d = r["d"]
+    assert d.qp_solved == 1.0 and d.fallback == 0.0 and d.estimate_available == 0.0
+    assert r["F_used"] == pytest.approx(np.zeros(sub_sim.nv), abs=0)
+    assert r["u_s"] == pytest.approx(np.clip(qp.u, -U_MAX, U_MAX), rel=1e-6)
+    plain = Tick(sub_sim, stance="id-clf-qp-fest", reflected_inertia=ri).run()
+    assert plain["d"].fallback == 1.0 and plain["d"].qp_solved == 0.0
+
+
+def _drive(est, context, simulator, k, q, v, domain, period=1e-3):
+    """Inputs of the tick at k · period; the outputs before and after its update."""
+    est.GetInputPort("x_bar").FixValue(context, np.concatenate([q, v]))
+    est.GetInputPort("domain").FixValue(context, [float(domain)])
+    simulator.AdvanceTo(k * period)
+
+    def outputs():
+        return {name: est.GetOutputPort(name).Eval(context).copy()
+                for name in ("F_hat", "net_force", "count")}
+    before = outputs()
+    simulator.AdvancePendingEvents()
+    return before, outputs()
+
+
+def _eq11(model, q, v0, v1, dt, u, JtL):
+    """Eq. 11 written out: D(q) (v₁ − v₀)/dt + H(q, v₀) − B u − J̄_hᵀ λ̄_h."""
+    return model.mass_matrix(q) @ ((v1 - v0) / dt) + model.bias(q, v0) - model.B @ u - JtL
+
+
+def test_estimator_with_a_socket_model_outputs_both_residuals(sub_sim, full_sim):
+    """-fest-ri's estimator: in stance F_hat is eq. 11 on the QP's (reflected) model and
+    net_force D̄ q̈̄ + H̄ − B̄ u_s on the prosthesis's own; in swing both use the own model;
+    at the tick of a domain switch, before its update, nothing (count 0)."""
+    reflected = _reflected_sub(sub_sim, full_sim).model
+    est = ForceEstimator(reflected, 1e-3, 1, socket_model=sub_sim)
+    simulator = Simulator(est)
+    context = simulator.get_mutable_context()
+    u, JtL = np.array([5.0]), np.array([1.0, -20.0, 3.0, 0.5])
+    est.GetInputPort("u_s").FixValue(context, u)
+    est.GetInputPort("Jh_T_lambda").FixValue(context, JtL)
+    q, v = _stance_state(sub_sim)
+    dv = 0.01 * np.array([1.0, 2.0, -3.0, 4.0])
+    _drive(est, context, simulator, 0, q, v, PS)
+    _, after = _drive(est, context, simulator, 1, q, v + dv, PS)
+    assert after["count"] == [1.0]
+    assert after["F_hat"] == pytest.approx(_eq11(reflected, q, v, v + dv, 1e-3, u, JtL),
+                                           rel=1e-9, abs=1e-6)
+    assert after["net_force"] == pytest.approx(
+        _eq11(sub_sim, q, v, v + dv, 1e-3, u, 0 * JtL), rel=1e-9, abs=1e-6)
+    assert np.abs(after["F_hat"] - after["net_force"] - (-JtL)).max() > 10.0
+    before, _ = _drive(est, context, simulator, 2, q, v + 2 * dv, PNS)   # an impact
+    assert before["count"] == [0.0]
+    assert before["F_hat"] == pytest.approx(np.zeros(sub_sim.nv), abs=0)
+    assert before["net_force"] == pytest.approx(np.zeros(sub_sim.nv), abs=0)
+    _, after = _drive(est, context, simulator, 3, q, v + 3 * dv, PNS)
+    own = _eq11(sub_sim, q, v + 2 * dv, v + 3 * dv, 1e-3, u, JtL)
+    assert after["F_hat"] == pytest.approx(own, rel=1e-9, abs=1e-6)
+    assert after["net_force"] == pytest.approx(own + JtL, rel=1e-9, abs=1e-6)
+
+
+def test_estimator_settle_samples_skips_the_first_sample_of_a_domain(sub_sim):
+    """settle_samples = 1: the first sample of a domain is not differenced; the first
+    residual is that of samples 2 and 3 ((v₂ − v₁)/T, not (v₁ − v₀)/T)."""
+    est = ForceEstimator(sub_sim, 1e-3, 3, settle_samples=1)
+    simulator = Simulator(est)
+    context = simulator.get_mutable_context()
+    u, JtL = np.array([5.0]), np.zeros(sub_sim.nv)
+    est.GetInputPort("u_s").FixValue(context, u)
+    est.GetInputPort("Jh_T_lambda").FixValue(context, JtL)
+    q, v = _stance_state(sub_sim)
+    vs = [v, v + 0.5, v + 0.51]
+    counts = []
+    for k, vk in enumerate(vs):
+        counts.append(_drive(est, context, simulator, k, q, vk, PS)[1]["count"][0])
+    assert counts == [0.0, 0.0, 1.0]
+    assert est.GetOutputPort("F_hat").Eval(context) == pytest.approx(
+        _eq11(sub_sim, q, vs[1], vs[2], 1e-3, u, JtL), rel=1e-9)
+
+
+def test_output_terms_of_two_domains_at_one_state_are_each_domains_own(full_sim):
+    """The phase memo is keyed by the domain's stance foot and θ±: ps then pns at the
+    same (q, q̇) of one model each equal a fresh model's."""
+    q, v = random_state(full_sim, 3)
+    model = PlanarModel(full_sim.urdf)
+    terms = {name: output_terms(model, q, v, GAIT.domain(name)) for name in ("ps", "pns")}
+    for name, out in terms.items():
+        fresh = output_terms(PlanarModel(full_sim.urdf), q, v, GAIT.domain(name))
+        assert (out.tau, out.tau_dot) == (fresh.tau, fresh.tau_dot)
+        assert np.array_equal(out.J, fresh.J) and np.array_equal(out.Jdot_v, fresh.Jdot_v)
+    assert abs(terms["ps"].tau - terms["pns"].tau) > 1e-3
