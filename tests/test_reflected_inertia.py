@@ -14,7 +14,7 @@ from conftest import load
 from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.control.human_controller import HumanControlConfig, HumanController
 from drake_prosthesis.control.id_clf_qp import IDCLFQP, QPWeights
-from drake_prosthesis.control.prosthesis_controller import REFLECTED_QP
+from drake_prosthesis.control.prosthesis_controller import REFLECTED_QP, ProsthesisControlConfig
 from drake_prosthesis.control.reflected_inertia import (
     ReflectedHumanModel,
     ReflectedInertiaConfig,
@@ -310,3 +310,22 @@ def test_reflected_terms_follow_a_new_state(setup, form):
         assert np.array_equal(D, fresh.mass_matrix(qq))
         assert np.array_equal(H, fresh.bias(qq, vv))
     assert np.abs(m.bias(s.q, s.v) - m.bias(s.q, v2)).max() > 1.0
+
+
+@pytest.mark.parametrize("form", ["lumped", "tracking"])
+@pytest.mark.parametrize("seed", range(3))
+def test_fest_ri_qp_with_the_controllers_settings_reaches_eq7_to_its_regularization(
+        setup, form, seed):
+    """With the controller's own σ and REFLECTED_QP (its dynamics rows scaled to 1:
+    OSQP's tolerances are relative to the row scale), u is eq. 7's torque on the
+    augmented model to σ's bias (< 0.1 %; unscaled, lumped seed 2 stops 0.95 % short)."""
+    gait, plant, q, v = setup
+    s = subsystem_state(plant, q, v)
+    sub = ProsthesisSubsystem(reflected(gait, form))
+    g = gait.domain("ps").prosthesis_part()
+    force = np.random.default_rng(seed).normal(scale=50, size=sub.model.nv)
+    clf = RESCLF(1, 0.1)
+    weights = QPWeights(sigma=ProsthesisControlConfig().qp_sigma, **REFLECTED_QP)
+    r = IDCLFQP(sub, clf, np.array([1e6]), weights).solve(s.q, s.v, g, force)
+    u_fl = _feedback_linearizing_torque(sub, s.q, s.v, g, force, clf)
+    assert r.success and r.u == pytest.approx(u_fl, rel=1.5e-3)
