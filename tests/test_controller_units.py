@@ -696,12 +696,13 @@ def test_controller_passes_its_qp_settings_to_the_qp(sub_sim, full_sim, stance):
     """qp_sigma, qp_rho, qp_max_iter, qp_warm_start, qp_fallback_solver reach the QP;
     -fest-ri's QP also takes REFLECTED_QP's OSQP settings, the others do not."""
     config = ProsthesisControlConfig(stance=stance, qp_sigma=3e-6, qp_rho=2e3, qp_max_iter=777,
-                                     qp_warm_start=True, qp_fallback_solver=False)
+                                     qp_warm_start=True, qp_fallback_solver=True)
+    assert not QPWeights().warm_start and not QPWeights().fallback_solver   # not defaults
     ctrl = ProsthesisController(ProsthesisSubsystem(sub_sim), GAIT, np.array([U_MAX]), config,
                                 stance_subsystem=_reflected_sub(sub_sim, full_sim))
     w = ctrl.qp.weights
     assert (w.sigma, w.rho, w.max_iter, w.warm_start, w.fallback_solver) == (
-        3e-6, 2e3, 777, True, False)
+        3e-6, 2e3, 777, True, True)
     reflected = {key: getattr(w, key) for key in REFLECTED_QP}
     if stance == "id-clf-qp-fest-ri":
         assert reflected == REFLECTED_QP
@@ -864,3 +865,22 @@ def test_output_terms_of_two_domains_at_one_state_are_each_domains_own(full_sim)
         assert (out.tau, out.tau_dot) == (fresh.tau, fresh.tau_dot)
         assert np.array_equal(out.J, fresh.J) and np.array_equal(out.Jdot_v, fresh.Jdot_v)
     assert abs(terms["ps"].tau - terms["pns"].tau) > 1e-3
+
+
+def test_scale_dynamics_hands_osqp_each_dynamics_row_divided_by_its_largest_coefficient(
+        sub_sim, full_sim):
+    """``scale_dynamics``: the equality OSQP sees is diag(r) (eq. 4's rows) with r the
+    reciprocal of each row's largest |coefficient|: the same constraint, rows of max 1."""
+    sub = _reflected_sub(sub_sim, full_sim)
+    q, v = _stance_state(sub_sim)
+    g = GAIT.domain("ps").prosthesis_part()
+    F = np.array([3.0, -200.0, 4.0, 1.0])
+    qp = IDCLFQP(sub, RESCLF(1, 0.05), np.array([U_MAX]), QPWeights(scale_dynamics=True))
+    assert qp.solve(q, v, g, F).success
+    mats = qp.assemble(q, v, g, F)
+    A, b = qp.evaluators.dynamics.GetDenseA(), qp.evaluators.dynamics.upper_bound()
+    assert np.abs(A).max(axis=1) == pytest.approx(np.ones(sub_sim.nv), rel=1e-12)
+    r = 1.0 / np.abs(mats.Aeq).max(axis=1)
+    assert np.abs(mats.Aeq).max() > 10.0          # the reflected model's rows are not of 1
+    assert A == pytest.approx(mats.Aeq * r[:, None], rel=1e-12)
+    assert b == pytest.approx(mats.beq * r, rel=1e-12)
