@@ -89,6 +89,15 @@ def run_issue_mutations() -> list[dict]:
     return rows
 
 
+def _commit() -> str:
+    """HEAD, with "+dirty" when the mutated source or the tests differ from it."""
+    def git(*args):
+        return subprocess.run(["git", *args], cwd=REPO, capture_output=True,
+                              text=True).stdout.strip()
+    dirty = git("status", "--porcelain", "--", "drake_prosthesis", "tests", "pyproject.toml")
+    return git("rev-parse", "HEAD") + ("+dirty" if dirty else "")
+
+
 def _env(root: Path) -> dict:
     import os
     env = dict(os.environ)
@@ -157,7 +166,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--min-score", type=float, default=None,
                    help="exit 1 when the total score is below this (e.g. 0.9)")
     args = p.parse_args(argv)
-    result: dict = {"issue_mutations": run_issue_mutations()}
+    result: dict = {"commit": _commit(), "issue_mutations": run_issue_mutations()}
     if not args.issue:
         s = score(run_mutmut(args.max_children), read_equivalent())
         result["mutmut"] = s
