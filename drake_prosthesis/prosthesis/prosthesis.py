@@ -46,6 +46,7 @@ from drake_prosthesis.control.prosthesis_controller import (
 )
 from drake_prosthesis.control.reflected_inertia import ReflectedHumanModel
 from drake_prosthesis.estimation.force_estimator import ForceEstimator
+from drake_prosthesis.estimation.force_source import ForceSource
 from drake_prosthesis.estimation.load_cell_force import LoadCellForce
 from drake_prosthesis.estimation.momentum_observer import MomentumObserver
 from drake_prosthesis.gait.gait_file import Gait
@@ -108,7 +109,7 @@ class Prosthesis(Diagram):
         builder.BuildInto(self)
         self.set_name("prosthesis")
 
-    def _estimator(self, gait: Gait) -> LeafSystem:
+    def _estimator(self, gait: Gait) -> ForceSource:
         """The stance law's force source (``FORCE_ESTIMATORS``): eq. 10-12, the
         momentum observer or the load cell's reading, on the stance model.
 
