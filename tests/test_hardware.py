@@ -631,3 +631,19 @@ def test_drive_rate_must_be_a_whole_multiple_of_the_controllers():
     with pytest.raises(UserError, match=r"prosthesis\.hardware\.drive_rate_hz"):
         config.validate("prosthesis.")
     dc.replace(config, rate_hz=200.0).validate("prosthesis.")
+
+
+def test_drive_cutoff_low_passes_the_drives_differences_at_its_own_rate(full_sim, sub_sim):
+    """v_j = v_{j−1} + a (Δθ_j / T_d − v_{j−1}) at every drive reading j (1 kHz), from
+    the joint velocity at the first; read at the 200 Hz ticks."""
+    cutoff, Td = 100.0, 1e-3
+    config = HardwareConfig(encoder_counts_per_rev=FINE, velocity="drive", drive_cutoff_hz=cutoff)
+    (x,), theta = _knee_wave(full_sim, sub_sim, [config], 30)
+    v_k = sub_sim.nq + sub_sim.v_index("prosthesis_knee")
+    a = 1.0 - np.exp(-2 * np.pi * cutoff * Td)
+    t = np.arange(0, 30 * T + 1e-9, Td)
+    v = np.empty(len(t))
+    v[0] = 0.5 * 2 * np.pi * 2.0                       # θ̇(0) = A ω
+    for j in range(1, len(t)):
+        v[j] = v[j - 1] + a * ((theta(t[j]) - theta(t[j - 1])) / Td - v[j - 1])
+    np.testing.assert_allclose(x[1:, v_k], v[::5][1:30], atol=1e-7)

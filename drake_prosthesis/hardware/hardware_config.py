@@ -50,6 +50,9 @@ class HardwareConfig:
     #: controller's rate. 1 kHz is conservative for a servo drive (their
     #: velocity loops run faster); the paper does not give it.
     drive_rate_hz: float = 1000.0
+    #: Cut-off of the drive velocity's first-order low-pass at the drive's rate
+    #: (Hz); 0 = none (the plain difference over the drive's period).
+    drive_cutoff_hz: float = 0.0
     #: Ticks between the controller's command and the torque at the joint: 0 or 1.
     latency_ticks: int = 0
     #: Gaussian noise, standard deviations: encoder angle at the joint (rad),
@@ -77,6 +80,9 @@ class HardwareConfig:
                                 f"(valid: {', '.join(valid)})")
         require_positive(path, "velocity_cutoff_hz", self.velocity_cutoff_hz)
         require_positive(path, "drive_rate_hz", self.drive_rate_hz)
+        if not (self.drive_cutoff_hz >= 0 and math.isfinite(self.drive_cutoff_hz)):
+            raise UserError(f"{path}drive_cutoff_hz must be a finite number >= 0, "
+                            f"got {self.drive_cutoff_hz}")
         if isinstance(self.latency_ticks, bool) or self.latency_ticks not in LATENCY_TICKS:
             raise UserError(f"{path}latency_ticks must be 0 or 1 (at most one controller "
                             f"step), got {self.latency_ticks}")

@@ -21,7 +21,10 @@ BeagleBone Black reading the ELMO motion controllers):
   (θ(t_k) − θ(t_k − T_d)) / T_d. It lags by T_d / 2 instead of T / 2 (0.5 ms
   at 1 kHz against 2.5 ms at 200 Hz), and straddles an impact only when it
   fell in the last T_d. This system keeps the drive's last reading as a
-  discrete state updated every T_d.
+  discrete state updated every T_d; ``drive_cutoff_hz`` > 0 low-passes the
+  drive's differences at its own rate, v ← v + a (Δθ/T_d − v), a = 1 −
+  exp(−2π f_c T_d) (a motion controller's velocity filter: less noise, a lag
+  of about 1 / (2π f_c) more).
 * **IMU** on the socket: its pitch about world +y and its rate (a gyro),
   each with optional Gaussian noise. The paper's simulation is on point
   feet, where the knee alone does not fix the base pitch.
@@ -137,7 +140,11 @@ class HardwareSensors(LeafSystem):
         if config.velocity == "drive":
             self._drive_ratio = config.drive_ticks_per_tick(period_s)
             self._drive_period = period_s / self._drive_ratio
-            self._drive = self.DeclareDiscreteState(len(self.joints))
+            self._drive_alpha = (1.0 - np.exp(-2.0 * np.pi * config.drive_cutoff_hz
+                                              * self._drive_period)
+                                 if config.drive_cutoff_hz > 0 else 1.0)
+            # The drive's last reading (counts) and its low-passed velocity (rad/s).
+            self._drive = self.DeclareDiscreteState(2 * len(self.joints))
             self.DeclarePeriodicDiscreteUpdateEvent(self._drive_period, 0.0,
                                                     self._drive_update)
         self._sample = self.DeclareCacheEntry(
@@ -178,10 +185,26 @@ class HardwareSensors(LeafSystem):
             noise = self.noise(j, stream=1)[:len(self.joints)]
         return encoder_counts(q_j + noise, self.config.encoder_counts_per_rev, self.reductions)
 
+    def _drive_velocity(self, counts: np.ndarray, memory: np.ndarray) -> np.ndarray:
+        """The drive's velocity at a reading: its difference over T_d, low-passed at
+        ``drive_cutoff_hz`` (none at 0): v ← v + a (Δθ / T_d − v)."""
+        nj = len(self.joints)
+        raw = (counts - memory[:nj]) * self.resolution / self._drive_period
+        return memory[nj:] + self._drive_alpha * (raw - memory[nj:])
+
     def _drive_update(self, context, state) -> None:
-        q = self.x_port.Eval(context)[:self.full.nq]
-        state.get_mutable_vector(self._drive).SetFromVector(
-            self._drive_counts(context.get_time(), q[self._q_idx]))
+        x = self.x_port.Eval(context)
+        q, v = x[:self.full.nq], x[self.full.nq:]
+        t = context.get_time()
+        counts = self._drive_counts(t, q[self._q_idx])
+        memory = context.get_discrete_state(self._drive).get_value()
+        if t < 0.5 * self._drive_period:
+            # The drive has run before the controller starts: at the first reading its
+            # filter holds the joint velocity.
+            velocity = v[self._v_idx]
+        else:
+            velocity = self._drive_velocity(counts, memory)
+        state.get_mutable_vector(self._drive).SetFromVector(np.concatenate([counts, velocity]))
 
     def _x_bar(self, context, output: BasicVector) -> None:
         output.SetFromVector(self.sample(context).x_bar)
@@ -203,8 +226,9 @@ class HardwareSensors(LeafSystem):
         (``faults``): a NaN reading shows as NaN but is not kept as the last
         good one; a stuck one repeats the last reading as if new; a dropped
         one keeps the last reading and its time, and the velocity is held.
-        With the drive's velocity, ``drive_last`` is the drive's reading one
-        drive period before (a stuck encoder then reads zero velocity).
+        With the drive's velocity, ``drive_last`` is the drive's memory one drive
+        period before: its reading and filtered velocity (a stuck encoder then
+        reads zero velocity).
         """
         cfg = self.config
         counts = encoder_counts(q_j, cfg.encoder_counts_per_rev, self.reductions)
@@ -230,8 +254,7 @@ class HardwareSensors(LeafSystem):
         with np.errstate(divide="ignore", invalid="ignore"):
             difference = (counts - previous) * self.resolution / (read_t - previous_t)
         if cfg.velocity == "drive" and last is not None:
-            drive = (counts - drive_last) * self.resolution / self._drive_period
-            joint_v = np.where(stuck, 0.0, drive)
+            joint_v = np.where(stuck, 0.0, self._drive_velocity(counts, drive_last))
         elif cfg.velocity == "filtered" and last is not None:
             joint_v = last.joint_velocity + self._alpha * (difference - last.joint_velocity)
         else:
