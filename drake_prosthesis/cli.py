@@ -8,6 +8,8 @@
     drake-prosthesis robustness [--scenario paper-hardware] [--steps 20] [--out DIR]
     drake-prosthesis force-sources [--scenario paper-hardware] [--steps 20] [--out DIR]
     drake-prosthesis rate-analysis [--scenario paper-sim] [--measure] [--steps 4] [--out FILE]
+    drake-prosthesis stability [--scenario S] [--controller C] [--steps-to-converge K] [--out DIR]
+    drake-prosthesis stability-report DIR
     drake-prosthesis sweep SPEC.yaml [--workers N | --scheduler ADDRESS] [--resume] [--out DIR]
     drake-prosthesis sweep-report RESULTS [--out DIR]
 
@@ -83,6 +85,18 @@ def _parser() -> argparse.ArgumentParser:
     add_rate_arguments(sub.add_parser(
         "rate-analysis", help="the estimated-force QP's contraction factor per rate and "
                               "human timing, predicted (and measured)"))
+
+    from drake_prosthesis.experiments.stability_command import (
+        add_arguments as add_stability_arguments,
+    )
+    from drake_prosthesis.experiments.stability_command import (
+        add_report_arguments as add_stability_report_arguments,
+    )
+    add_stability_arguments(sub.add_parser(
+        "stability", help="the stride (Poincare) map's fixed point, Jacobian and eigenvalues, "
+                          "and the prediction check"))
+    add_stability_report_arguments(sub.add_parser(
+        "stability-report", help="the stability results' table and eigenvalue plot"))
 
     from drake_prosthesis.gait_design.command import add_arguments as add_gait_arguments
     add_gait_arguments(sub.add_parser(
@@ -194,6 +208,18 @@ def _rate_analysis(args) -> int:
     return run(args)
 
 
+def _stability(args) -> int:
+    from drake_prosthesis.experiments.stability_command import run
+
+    return run(args)
+
+
+def _stability_report(args) -> int:
+    from drake_prosthesis.experiments.stability_command import run_report
+
+    return run_report(args)
+
+
 def _sweep(args) -> int:
     from drake_prosthesis.study.command import run
 
@@ -208,7 +234,8 @@ def _sweep_report(args) -> int:
 
 COMMANDS = {"simulate": _simulate, "compare": _compare, "models": _models, "diagram": _diagram,
             "gait": _gait, "figures": _figures, "robustness": _robustness,
-            "rate-analysis": _rate_analysis, "force-sources": _force_sources, "sweep": _sweep,
+            "rate-analysis": _rate_analysis, "force-sources": _force_sources,
+            "stability": _stability, "stability-report": _stability_report, "sweep": _sweep,
             "sweep-report": _sweep_report}
 
 

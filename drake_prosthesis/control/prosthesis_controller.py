@@ -292,6 +292,26 @@ class ProsthesisController(LeafSystem):
                           ("F_socket", "Fs"), ("diagnostics", "diag")):
             self.DeclareStateOutputPort(port, self._groups[key])
 
+    @property
+    def carries_stance_prior(self) -> bool:
+        """Whether a stance starts from the last stance's first residual (the
+        "last-stance" prior): the one state this controller carries across impacts."""
+        return self._stance_prior() == "last-stance"
+
+    def stance_prior(self, context) -> np.ndarray | None:
+        """The held "last-stance" prior (its own context), None if none is held."""
+        memory = TickMemory(context.get_discrete_state(self._groups["memory"]).get_value())
+        if not memory.prior_held:
+            return None
+        return context.get_discrete_state(self._groups["prior"]).get_value().copy()
+
+    def set_stance_prior(self, context, prior: np.ndarray) -> None:
+        """Holds ``prior`` as the last stance's first residual (its own context)."""
+        memory = TickMemory(context.get_discrete_state(self._groups["memory"]).get_value().copy())
+        memory.prior_held = 1.0
+        context.SetDiscreteState(self._groups["prior"], np.asarray(prior, dtype=float))
+        context.SetDiscreteState(self._groups["memory"], memory[:])
+
     def _held(self, context) -> Held:
         return Held(**{key: context.get_discrete_state(group).get_value()
                        for key, group in self._groups.items()})

@@ -1,0 +1,148 @@
+"""``drake-prosthesis stability`` and ``stability-report``: the Poincaré certificate
+of a scenario's closed-loop gait (``stability``), its table and eigenvalue plot."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from drake_prosthesis.common.errors import UserError
+from drake_prosthesis.common.files import write_json, write_text
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scenario", default="paper-sim")
+    p.add_argument("--controller", default=None)
+    p.add_argument("--config", type=Path, default=None, help="YAML overriding scenario fields")
+    p.add_argument("--steps-to-converge", type=int, default=10,
+                   help="steps of the run whose last section crossing starts Newton (even)")
+    p.add_argument("--subject-height", type=float, default=None, help="a study subject (m)")
+    p.add_argument("--subject-mass", type=float, default=None, help="a study subject (kg)")
+    p.add_argument("--step", type=float, default=1e-2,
+                   help="central-difference step (rad; x10 in rad/s, x1000 in N)")
+    p.add_argument("--newton-iterations", type=int, default=4)
+    p.add_argument("--validate-strides", type=int, default=6,
+                   help="strides of the prediction check (0: none)")
+    p.add_argument("--out", type=Path, default=Path("out/stability"))
+
+
+def add_report_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("results", type=Path, help="the directory 'stability' wrote into")
+
+
+def case_name(scenario: str, controller: str, height: float | None, mass: float | None) -> str:
+    subject = f"_{height:g}m_{mass:g}kg" if height is not None else ""
+    return f"{scenario}_{controller}{subject}"
+
+
+def load_config(args):
+    from drake_prosthesis.sim.scenarios import load_scenario
+
+    config = load_scenario(args.scenario, args.config, args.controller)
+    if (args.subject_height is None) != (args.subject_mass is None):
+        raise UserError("--subject-height and --subject-mass go together")
+    if args.subject_height is not None:
+        from drake_prosthesis.study.gaits import local_gait_file, subject_gait_file
+        from drake_prosthesis.study.runner import params_file
+
+        if not (args.subject_height > 0 and args.subject_mass > 0):
+            raise UserError("--subject-height and --subject-mass must be > 0")
+        config.params_file = params_file(args.subject_height, args.subject_mass)
+        config.gait_file = local_gait_file(*subject_gait_file(args.subject_height,
+                                                              args.subject_mass))
+    return config
+
+
+def run(args) -> int:
+    from drake_prosthesis.experiments.stability import StabilityOptions, certify
+
+    config = load_config(args)
+    options = StabilityOptions(steps_to_converge=args.steps_to_converge, step=args.step,
+                               newton_iterations=args.newton_iterations,
+                               validate_strides=args.validate_strides)
+    options.validate()
+    name = case_name(config.name, config.controller, args.subject_height, args.subject_mass)
+    print(f"stability of {name}: stride map on the start of ps, step {args.step:g}")
+    cert = certify(config, options)
+    result = {"case": name, "scenario": config.name, "controller": config.controller,
+              "subject": ([args.subject_height, args.subject_mass]
+                          if args.subject_height is not None else None),
+              "options": vars(options), **cert.as_dict()}
+    write_json(args.out / f"{name}.json", result)
+    plot_eigenvalues([result], args.out / f"{name}.png")
+    print(format_table([result]), end="")
+    print(f"wrote {args.out / name}.json, .png")
+    return 0
+
+
+def run_report(args) -> int:
+    files = sorted(args.results.glob("*.json"))
+    if not files:
+        raise UserError(f"no stability results (*.json) in {args.results}")
+    results = [json.loads(f.read_text()) for f in files]
+    text = format_table(results)
+    write_text(args.results / "stability.md", text)
+    plot_eigenvalues(results, args.results / "eigenvalues.png")
+    print(text, end="")
+    print(f"wrote {args.results}/stability.md, eigenvalues.png")
+    return 0
+
+
+def _eig(result: dict) -> np.ndarray:
+    return np.array(result["eigenvalues_re"]) + 1j * np.array(result["eigenvalues_im"])
+
+
+def format_table(results: list[dict]) -> str:
+    head = ("| case | stride s (ps + pns) | residual ξ₀ → ξ* | Newton | |λ| largest three | "
+            "|λ_max| | strides to halve | measured ratio (6 strides) | within 20 % |\n"
+            "|---|---|---|---|---|---|---|---|---|\n")
+    rows = []
+    for r in results:
+        lam = _eig(r)
+        top = ", ".join(f"{abs(x):.3f}" for x in lam[:3])
+        v = r.get("validation") or {}
+        measured = (f"{v['measured_ratio']:.3f} (fit {v['measured_ratio_fit']:.3f})"
+                    if "measured_ratio" in v else (f"fell: {v['fell']}" if v else "—"))
+        ok = ("yes" if v.get("within_20_percent") else "no") if "within_20_percent" in v else "—"
+        halve = r["strides_to_halve"]
+        rows.append(
+            f"| {r['case']} | {r['stride_s']:.4f} ({r['step_s'][0]:.3f} + {r['step_s'][1]:.3f})"
+            f" | {r['residual0_scaled']:.2g} → {r['residual_scaled']:.2g} "
+            f"| {r['newton_iterations']} | {top} | {r['lambda_max']:.3f} "
+            f"| {'∞' if math.isinf(halve) else f'{halve:.2f}'} | {measured} | {ok} |")
+    return head + "\n".join(rows) + "\n"
+
+
+def plot_eigenvalues(results: list[dict], path: Path) -> None:
+    """The eigenvalues of each case's stride-map Jacobian in the unit circle (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.0, 6.0))
+    theta = np.linspace(0, 2 * np.pi, 400)
+    ax.plot(np.cos(theta), np.sin(theta), color="0.3", lw=1)
+    markers = "osD^vP*Xh"
+    lim = 1.1
+    for i, r in enumerate(results):
+        lam = _eig(r)
+        lim = max(lim, 1.05 * float(np.abs(lam).max()))
+        ax.scatter(lam.real, lam.imag, marker=markers[i % len(markers)], s=36, alpha=0.8,
+                   label=f"{r['case']} (|λ|max {r['lambda_max']:.3f})")
+    ax.set_xlim(-lim, lim)
+    ax.set_ylim(-lim, lim)
+    ax.set_aspect("equal")
+    ax.axhline(0, color="0.8", lw=0.5)
+    ax.axvline(0, color="0.8", lw=0.5)
+    ax.set_xlabel("Re λ")
+    ax.set_ylabel("Im λ")
+    ax.set_title("stride-map eigenvalues (start of prosthesis stance)")
+    ax.legend(fontsize=7, loc="lower left")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
