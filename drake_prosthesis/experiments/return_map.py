@@ -177,6 +177,7 @@ class ReturnMap:
         self._target = {"steps": 2}
         self.simulator.set_monitor(self._monitor)
         self.evaluations = 0
+        self.last_crossing: Crossing | None = None
 
     def _monitor(self, context):
         h = self.plant.hybrid(self.plant.GetMyContextFromRoot(context))
@@ -247,4 +248,5 @@ class ReturnMap:
     def __call__(self, xi: np.ndarray) -> np.ndarray:
         """P(ξ): one stride from ξ, restarted on Σ."""
         self.start(xi)
-        return self.advance_strides(1)[0].xi
+        self.last_crossing = self.advance_strides(1)[0]
+        return self.last_crossing.xi

@@ -115,11 +115,11 @@ class Certificate:
         }
 
 
-def scaled_residual(P: ReturnMap, xi: np.ndarray, image: np.ndarray) -> float:
+def scaled_residual(P, xi: np.ndarray, image: np.ndarray) -> float:
     return float(np.linalg.norm((image - xi) / P.coords.scales()))
 
 
-def jacobian(P: ReturnMap, xi: np.ndarray, step: float) -> np.ndarray:
+def jacobian(P, xi: np.ndarray, step: float) -> np.ndarray:
     """∂P/∂ξ by central differences, the step ``step`` × ``scales`` per coordinate."""
     h = step * P.coords.scales()
     J = np.zeros((len(xi), len(xi)))
@@ -128,6 +128,43 @@ def jacobian(P: ReturnMap, xi: np.ndarray, step: float) -> np.ndarray:
         e[i] = h[i]
         J[:, i] = (P(xi + e) - P(xi - e)) / (2 * h[i])
     return J
+
+
+def newton_fixed_point(P, xi0: np.ndarray, image: np.ndarray, options: StabilityOptions,
+                       log=print) -> tuple[np.ndarray, np.ndarray, float, int, np.ndarray, str]:
+    """Newton (a chord iteration on the Jacobian at ξ₀, damped: a step is halved
+    until the residual falls) on P(ξ) − ξ = 0.
+
+    ``P``: the map (a callable with ``coords.scales()``), ``image`` = P(ξ₀).
+    Returns ξ*, P(ξ*), the scaled residual, the iterations, ∂P/∂ξ and where it
+    was taken ("xi0", or "xi_star" when Newton moved ξ more than one step h).
+    """
+    J = jacobian(P, xi0, options.step)
+    at = "xi0"
+    xi, r, it = xi0.copy(), scaled_residual(P, xi0, image), 0
+    A = J - np.eye(len(xi))
+    while r > options.tolerance and it < options.newton_iterations:
+        it += 1
+        step = -np.linalg.solve(A, image - xi)
+        for _ in range(4):  # damped: halve the step until the residual falls
+            trial = xi + step
+            trial_image = P(trial)
+            trial_r = scaled_residual(P, trial, trial_image)
+            log(f"  Newton {it}: residual {trial_r:.3g} (scaled), "
+                f"step {np.linalg.norm(step / P.coords.scales()):.3g}")
+            if trial_r < r:
+                break
+            step = step / 2
+        if trial_r >= r:
+            log("  Newton: no step lowers the residual; the best iterate is kept")
+            break
+        xi, image, r = trial, trial_image, trial_r
+    moved = float(np.linalg.norm((xi - xi0) / P.coords.scales()))
+    if moved > options.step:
+        J = jacobian(P, xi, options.step)
+        at = "xi_star"
+    log(f"  fixed point moved {moved:.3g} (scaled) from xi0; Jacobian at {at}")
+    return xi, image, r, it, J, at
 
 
 def converged_crossing(P: ReturnMap, steps: int) -> tuple[Crossing, list[float]]:
@@ -152,25 +189,11 @@ def certify(config: ScenarioConfig, options: StabilityOptions,
     r0 = scaled_residual(P, xi0, image)
     log(f"  xi0 after {options.steps_to_converge} steps: residual {r0:.3g} (scaled); "
         f"strides {np.round(strides, 4).tolist()} s")
-    J = jacobian(P, xi0, options.step)
-    at = "xi0"
-    xi, r, it = xi0.copy(), r0, 0
-    A = J - np.eye(len(xi))
-    while r > options.tolerance and it < options.newton_iterations:
-        xi = xi - np.linalg.solve(A, image - xi)
-        it += 1
-        image = P(xi)
-        r = scaled_residual(P, xi, image)
-        log(f"  Newton {it}: residual {r:.3g} (scaled)")
-    moved = float(np.linalg.norm((xi - xi0) / P.coords.scales()))
-    if moved > options.step:
-        J = jacobian(P, xi, options.step)
-        at = "xi_star"
-    log(f"  fixed point moved {moved:.3g} (scaled) from xi0; Jacobian at {at}")
+    xi, image, r, it, J, at = newton_fixed_point(P, xi0, image, options, log)
     lam, V = np.linalg.eig(J)
     order = np.argsort(-np.abs(lam))
-    P.start(xi)
-    first = P.advance_strides(1)[0]
+    P(xi)  # the stride at ξ* once more, for its timing
+    first = P.last_crossing
     step1 = first.t_mid
     cert = Certificate(P.coords.labels(), P.coords.scales(), xi0, xi, r0, r, it, J, at,
                        lam[order], V[:, order], first.t, (step1, first.t - step1), strides,
