@@ -21,7 +21,11 @@ Coordinates on Σ (``SectionCoordinates``), ξ ∈ R^9 (+ the stance prior):
   ps-consistent ones, both 5-dimensional, one-to-one);
 * the controller's stance prior, for a controller that carries one across
   impacts (``ReflectedInertiaConfig.prior: last-stance``: the last stance's
-  first residual, nv of the prosthesis subsystem, in N and N m).
+  first residual, nv of the prosthesis subsystem, in N and N m), with
+  ``prior="state"``; with ``prior="held"`` it is not a coordinate but held at
+  the converged run's value at the start of every stride (on paper-hardware
+  the first residual of a stance is a difference of quantized 200 Hz
+  velocities: stride to stride it varies by 10³ N, noise rather than state).
 
 The controllers' other discrete state is restarted at Σ, the way a fresh run
 starts (``simulation.simulate`` from ``gait_initial_state``): the prosthesis's
@@ -44,6 +48,7 @@ import numpy as np
 from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import EventStatus
 
+from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.models.names import INTERFACE_JOINTS, PS
 from drake_prosthesis.plant.hybrid_plant import HumanProsthesisPlant
 from drake_prosthesis.sim.diagram import BuiltDiagram, build_diagram
@@ -55,6 +60,9 @@ SECTION_RATES = ("base_pitch", "left_hip", "left_knee", "right_hip", "prosthesis
 #: The joint solved so that the human sole is at the prosthesis sole's height.
 IMPACT_JOINT = "left_hip"
 HUMAN_SOLE = "left_sole"
+#: The stance prior of a controller that carries one: a coordinate of Σ
+#: ("state"), or held at the converged run's value for every stride ("held").
+PRIOR_MODES = ("state", "held")
 
 
 class WalkerFell(RuntimeError):
@@ -72,6 +80,8 @@ class Crossing:
     steps: int
     #: The time of the stride's middle impact (the human foot's strike).
     t_mid: float = float("nan")
+    #: The controller's held stance prior there (None: none carried).
+    prior: np.ndarray | None = None
 
 
 class SectionCoordinates:
@@ -164,14 +174,20 @@ class ReturnMap:
     the prior set in the controller if it carries one.
     """
 
-    def __init__(self, config: ScenarioConfig):
+    def __init__(self, config: ScenarioConfig, prior: str = "state"):
+        if prior not in PRIOR_MODES:
+            raise UserError(f"--prior must be one of {', '.join(PRIOR_MODES)}, not '{prior}'")
         self.config = config
+        self.prior_mode = prior
+        #: With ``prior="held"``: the prior every stride starts with (set by the caller).
+        self.held_prior: np.ndarray | None = None
         self.built: BuiltDiagram = build_diagram(config, detail="loop")
         self.plant = self.built.plant
         controller = self.built.controller
         self.controller = (controller if controller is not None
                            and getattr(controller, "carries_stance_prior", False) else None)
-        n_prior = self.controller.nv if self.controller is not None else 0
+        n_prior = (self.controller.nv if self.controller is not None and prior == "state"
+                   else 0)
         self.coords = SectionCoordinates(self.plant, n_prior)
         self.simulator = Simulator(self.built.diagram)
         self._target = {"steps": 2}
@@ -191,7 +207,7 @@ class ReturnMap:
         """A fresh context with the plant at ξ on Σ (and the prior of ξ held), t = 0."""
         q, v = self.coords.lift(xi)
         _, prior = self.coords.split(np.asarray(xi, dtype=float))
-        self.start_state(q, v, prior)
+        self.start_state(q, v, prior if self.coords.n_prior else self.held_prior)
 
     def start_state(self, q: np.ndarray, v: np.ndarray, prior: np.ndarray | None) -> None:
         """A fresh context with the plant at (q, q̇) in ps, t = 0; ``prior``: the
@@ -243,7 +259,7 @@ class ReturnMap:
         if self.controller is not None:
             prior = self.controller.stance_prior(self.controller.GetMyContextFromRoot(root))
         return Crossing(self.coords.project(q, v, prior), q, v, root.get_time(),
-                        int(self.plant.hybrid(plant_context).steps), t_mid)
+                        int(self.plant.hybrid(plant_context).steps), t_mid, prior)
 
     def __call__(self, xi: np.ndarray) -> np.ndarray:
         """P(ξ): one stride from ξ, restarted on Σ."""

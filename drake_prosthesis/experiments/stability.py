@@ -46,6 +46,8 @@ class StabilityOptions:
     #: Newton iterations at most, and the scaled residual ‖P(ξ) − ξ‖ that ends them.
     newton_iterations: int = 4
     tolerance: float = 1e-3
+    #: The controller's stance prior: a section coordinate ("state") or held ("held").
+    prior: str = "state"
     #: Strides of the prediction check (0: none), and the perturbation's scaled size.
     validate_strides: int = 6
     validate_size: float = 5e-2
@@ -182,8 +184,9 @@ def certify(config: ScenarioConfig, options: StabilityOptions,
     """Fixed point, Jacobian and eigenvalues of the scenario's stride map (module doc)."""
     options.validate()
     wall0 = time.perf_counter()
-    P = ReturnMap(config)
+    P = ReturnMap(config, options.prior)
     start, strides = converged_crossing(P, options.steps_to_converge)
+    P.held_prior = start.prior if options.prior == "held" else None
     xi0 = start.xi
     image = P(xi0)
     r0 = scaled_residual(P, xi0, image)

@@ -25,6 +25,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--step", type=float, default=1e-2,
                    help="central-difference step (rad; x10 in rad/s, x1000 in N)")
     p.add_argument("--newton-iterations", type=int, default=4)
+    p.add_argument("--prior", choices=("state", "held"), default="state",
+                   help="a last-stance prior: a section coordinate, or held at the run's value")
     p.add_argument("--validate-strides", type=int, default=6,
                    help="strides of the prediction check (0: none)")
     p.add_argument("--out", type=Path, default=Path("out/stability"))
@@ -62,10 +64,12 @@ def run(args) -> int:
 
     config = load_config(args)
     options = StabilityOptions(steps_to_converge=args.steps_to_converge, step=args.step,
-                               newton_iterations=args.newton_iterations,
+                               newton_iterations=args.newton_iterations, prior=args.prior,
                                validate_strides=args.validate_strides)
     options.validate()
     name = case_name(config.name, config.controller, args.subject_height, args.subject_mass)
+    if args.prior == "held" and config.prosthesis.reflected_inertia.prior == "last-stance":
+        name += "_prior-held"
     print(f"stability of {name}: stride map on the start of ps, step {args.step:g}")
     cert = certify(config, options)
     result = {"case": name, "scenario": config.name, "controller": config.controller,
