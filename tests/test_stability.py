@@ -49,7 +49,7 @@ def test_newton_and_jacobian_recover_a_known_fixed_point_and_eigenvalues():
     P = AnalyticMap()
     xi0 = P.xi_star + np.array([0.05, -0.03, 0.2, -0.1])
     options = StabilityOptions(step=1e-4, newton_iterations=12, tolerance=1e-10)
-    xi, image, r, it, J, at = newton_fixed_point(P, xi0, P(xi0), options, log=lambda s: None)
+    xi, image, r, it, J, at, _ = newton_fixed_point(P, xi0, P(xi0), options, log=lambda s: None)
     assert r < 1e-10 and np.allclose(xi, P.xi_star, atol=1e-9)
     assert scaled_residual(P, xi, P(xi)) < 1e-10
     assert at == "xi_star"

@@ -83,6 +83,8 @@ class Certificate:
     evaluations: int
     wall_s: float
     validation: dict | None = None
+    #: max |λ| of ∂P/∂ξ at ξ₀ (the run's crossing), beside the one at ξ*.
+    lambda_max_at_xi0: float = float("nan")
 
     @property
     def lambda_max(self) -> float:
@@ -107,7 +109,7 @@ class Certificate:
             "newton_iterations": self.newton_iterations, "jacobian_at": self.jacobian_at,
             "jacobian": self.jacobian.tolist(),
             "eigenvalues_re": lam.real.tolist(), "eigenvalues_im": lam.imag.tolist(),
-            "lambda_max": self.lambda_max,
+            "lambda_max": self.lambda_max, "lambda_max_at_xi0": self.lambda_max_at_xi0,
             "strides_to_halve": self.strides_to_halve(),
             "steps_to_halve": 2 * self.strides_to_halve(),
             "stride_s": self.stride_s, "step_s": list(self.step_s),
@@ -133,15 +135,17 @@ def jacobian(P, xi: np.ndarray, step: float) -> np.ndarray:
 
 
 def newton_fixed_point(P, xi0: np.ndarray, image: np.ndarray, options: StabilityOptions,
-                       log=print) -> tuple[np.ndarray, np.ndarray, float, int, np.ndarray, str]:
+                       log=print
+                       ) -> tuple[np.ndarray, np.ndarray, float, int, np.ndarray, str, np.ndarray]:
     """Newton (a chord iteration on the Jacobian at ξ₀, damped: a step is halved
     until the residual falls) on P(ξ) − ξ = 0.
 
     ``P``: the map (a callable with ``coords.scales()``), ``image`` = P(ξ₀).
     Returns ξ*, P(ξ*), the scaled residual, the iterations, ∂P/∂ξ and where it
-    was taken ("xi0", or "xi_star" when Newton moved ξ more than one step h).
+    was taken ("xi0", or "xi_star" when Newton moved ξ more than one step h),
+    and ∂P/∂ξ(ξ₀).
     """
-    J = jacobian(P, xi0, options.step)
+    J = J0 = jacobian(P, xi0, options.step)
     at = "xi0"
     xi, r, it = xi0.copy(), scaled_residual(P, xi0, image), 0
     A = J - np.eye(len(xi))
@@ -166,7 +170,7 @@ def newton_fixed_point(P, xi0: np.ndarray, image: np.ndarray, options: Stability
         J = jacobian(P, xi, options.step)
         at = "xi_star"
     log(f"  fixed point moved {moved:.3g} (scaled) from xi0; Jacobian at {at}")
-    return xi, image, r, it, J, at
+    return xi, image, r, it, J, at, J0
 
 
 def converged_crossing(P: ReturnMap, steps: int) -> tuple[Crossing, list[float]]:
@@ -192,7 +196,7 @@ def certify(config: ScenarioConfig, options: StabilityOptions,
     r0 = scaled_residual(P, xi0, image)
     log(f"  xi0 after {options.steps_to_converge} steps: residual {r0:.3g} (scaled); "
         f"strides {np.round(strides, 4).tolist()} s")
-    xi, image, r, it, J, at = newton_fixed_point(P, xi0, image, options, log)
+    xi, image, r, it, J, at, J0 = newton_fixed_point(P, xi0, image, options, log)
     lam, V = np.linalg.eig(J)
     order = np.argsort(-np.abs(lam))
     P(xi)  # the stride at ξ* once more, for its timing
@@ -201,6 +205,8 @@ def certify(config: ScenarioConfig, options: StabilityOptions,
     cert = Certificate(P.coords.labels(), P.coords.scales(), xi0, xi, r0, r, it, J, at,
                        lam[order], V[:, order], first.t, (step1, first.t - step1), strides,
                        P.evaluations, 0.0)
+    lam0 = np.linalg.eigvals(J0)
+    cert.lambda_max_at_xi0 = float(np.abs(lam0).max())
     if options.validate_strides:
         cert.validation = validate(P, cert, options)
     cert.evaluations = P.evaluations

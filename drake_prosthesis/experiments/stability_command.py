@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -60,6 +61,7 @@ def load_config(args):
 
 
 def run(args) -> int:
+    from drake_prosthesis.experiments.return_map import WalkerFell
     from drake_prosthesis.experiments.stability import StabilityOptions, certify
 
     config = load_config(args)
@@ -71,7 +73,11 @@ def run(args) -> int:
     if args.prior == "held" and config.prosthesis.reflected_inertia.prior == "last-stance":
         name += "_prior-held"
     print(f"stability of {name}: stride map on the start of ps, step {args.step:g}")
-    cert = certify(config, options)
+    try:
+        cert = certify(config, options)
+    except WalkerFell as e:  # no orbit to certify: the run or a stride of the map fell
+        print(f"no certificate for {name}: {e}", file=sys.stderr)
+        return 1
     result = {"case": name, "scenario": config.name, "controller": config.controller,
               "subject": ([args.subject_height, args.subject_mass]
                           if args.subject_height is not None else None),
