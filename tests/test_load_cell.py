@@ -86,3 +86,62 @@ def test_same_seed_same_draws_and_validation():
         validate_tree(LoadCellConfig(noise_force_n=-1.0))
     with pytest.raises(UserError, match="bandwidth_hz"):
         validate_tree(LoadCellConfig(bandwidth_hz=0.0))
+
+
+# --- the reading as the force of eq. 4 (estimation.load_cell_force) ---------------------
+def _reading(sub_sim, q, v, u, F, domain: int, samples: float = 1.0):
+    from drake_prosthesis.estimation.load_cell_force import LoadCellForce
+
+    system = LoadCellForce(sub_sim)
+    context = system.CreateDefaultContext()
+    for port, value in (("x_bar", np.concatenate([q, v])), ("u_s", u),
+                        ("Jh_T_lambda", np.zeros(sub_sim.nv)), ("domain", [float(domain)]),
+                        ("F_measured", F), ("samples", [samples])):
+        system.GetInputPort(port).FixValue(context, np.asarray(value, float))
+    return {name: system.GetOutputPort(name).Eval(context).copy()
+            for name in ("F_hat", "net_force", "count")}
+
+
+def _socket_jacobian(model, q) -> np.ndarray:
+    """J̄_f from Drake: the socket frame's spatial velocity in its own frame, (x, z, pitch)."""
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    plant, context = model.plant, model.plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    frame = plant.GetFrameByName("prosthesis_thigh")   # the socket (models.names)
+    J = plant.CalcJacobianSpatialVelocity(context, JacobianWrtVariable.kV, frame,
+                                          np.zeros(3), plant.world_frame(), frame)
+    return J[[3, 5, 1]]
+
+
+def test_load_cell_force_is_the_readings_joint_space_force_and_keeps_the_foot_at_rest(sub_sim):
+    """F_hat = J̄_fᵀ F_meas (J̄_f from Drake); in stance net_force − F_hat is a sole force
+    J̄_hᵀλ that, with the torque and the reading, leaves the stance sole unaccelerated
+    (eq. 4-5); in swing there is none; no sample or a NaN reading: no estimate."""
+    from drake_prosthesis.plant.hybrid_plant import PNS, PS
+
+    rng = np.random.default_rng(4)
+    q = rng.normal(size=sub_sim.nq) * 0.2
+    v = rng.normal(size=sub_sim.nv) * 0.5
+    u, F = np.array([35.0]), np.array([80.0, -650.0, 12.0])
+    JfT_F = _socket_jacobian(sub_sim, q).T @ F
+    stance = _reading(sub_sim, q, v, u, F, PS)
+    np.testing.assert_allclose(stance["F_hat"], JfT_F, rtol=1e-10, atol=1e-9)
+    assert stance["count"][0] == 1.0
+    sole = "prosthesis_sole"
+    J = sub_sim.point_jacobian(q, sole)
+    qdd = np.linalg.solve(sub_sim.mass_matrix(q), sub_sim.B @ u + stance["net_force"]
+                          - sub_sim.bias(q, v))
+    np.testing.assert_allclose(J @ qdd + sub_sim.point_bias_acceleration(q, v, sole), 0.0,
+                               atol=1e-8)
+    ground = stance["net_force"] - JfT_F
+    np.testing.assert_allclose(ground, J.T @ np.linalg.lstsq(J.T, ground, rcond=None)[0],
+                               atol=1e-8)                       # a force at the sole only
+    assert np.linalg.norm(ground) > 10.0
+    swing = _reading(sub_sim, q, v, u, F, PNS)
+    np.testing.assert_allclose(swing["net_force"], swing["F_hat"], rtol=1e-12)
+    for bad in (_reading(sub_sim, q, v, u, F, PS, samples=0.0),
+                _reading(sub_sim, q, v, u, np.array([np.nan, 0.0, 0.0]), PS)):
+        assert bad["count"][0] == 0.0
+        np.testing.assert_array_equal(bad["F_hat"], 0.0)
+        np.testing.assert_array_equal(bad["net_force"], 0.0)
