@@ -208,3 +208,92 @@ def test_bledt_form_is_the_implemented_recursion():
 def test_rejects_a_non_positive_cutoff(sub_sim):
     with pytest.raises(ValueError):
         MomentumObserver(sub_sim, 1e-3, 0.0)
+
+
+# --- the observer's bookkeeping: start-up, impacts, sensor faults ------------------------
+class _Held:
+    """An observer with fixed inputs, ticked by hand; ``tick`` returns its outputs at t_k
+    (this tick's sample included)."""
+
+    def __init__(self, model, period, cutoff_hz, settle=0, socket_model=None):
+        self.obs = MomentumObserver(model, period, cutoff_hz, socket_model, settle_samples=settle)
+        self.sim = Simulator(self.obs)
+        self.context = self.sim.get_mutable_context()
+        self.period, self.nq = period, model.nq
+
+    def tick(self, k, q, v, u, JtL, domain):
+        c, port = self.context, self.obs.GetInputPort
+        port("x_bar").FixValue(c, np.concatenate([q, v]))
+        port("u_s").FixValue(c, np.asarray(u, float))
+        port("Jh_T_lambda").FixValue(c, np.asarray(JtL, float))
+        port("domain").FixValue(c, [float(domain)])
+        self.sim.AdvanceTo(k * self.period)
+        self.sim.AdvancePendingEvents()          # this tick's update, with its inputs
+        return {n: self.obs.GetOutputPort(n).Eval(c).copy()
+                for n in ("F_hat", "net_force", "count")}
+
+
+def _gravity(model, q) -> np.ndarray:
+    """The generalized gravity force τ_g(q) from Drake, in a context of our own."""
+    plant = model.plant
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    return plant.CalcGravityGeneralizedForces(context)
+
+
+def test_start_up_is_the_running_mean_then_the_first_order_filter(sub_sim):
+    """At rest (q̄̇ = 0: p = 0, w = τ_g) each residual is −B̄u − J̄_hᵀλ̄ − τ_g (by hand); the
+    estimate after n residuals is their mean while (n−1)/n < γ, then γ 𝓕̂ + (1−γ) r.
+    net_force filters the same without the J̄_hᵀλ̄ the QP assumed."""
+    T, fc = 1e-3, 5.0
+    rng = np.random.default_rng(7)
+    q, v = rng.normal(size=sub_sim.nq) * 0.2, np.zeros(sub_sim.nv)
+    obs = _Held(sub_sim, T, fc)
+    gamma = math.exp(-2 * math.pi * fc * T)
+    first = obs.tick(0, q, v, [0.0], np.zeros(sub_sim.nv), PNS)
+    assert first["count"][0] == 0 and not np.any(first["F_hat"])
+    est = net = None
+    residuals = []
+    for k in range(1, 60):
+        u, JtL = rng.normal(size=1) * 30, rng.normal(size=sub_sim.nv) * 20
+        r_net = -(sub_sim.B @ u) - _gravity(sub_sim, q)
+        r = r_net - JtL
+        residuals.append(r)
+        n = len(residuals)
+        g = min(gamma, (n - 1) / n)
+        est = r if est is None else g * est + (1 - g) * r
+        net = r_net if net is None else g * net + (1 - g) * r_net
+        out = obs.tick(k, q, v, u, JtL, PNS)
+        assert out["count"][0] == n
+        np.testing.assert_allclose(out["F_hat"], est, rtol=1e-9, atol=1e-7)
+        np.testing.assert_allclose(out["net_force"], net, rtol=1e-9, atol=1e-7)
+        if n <= 30:                             # (n−1)/n < γ = 0.969 up to n = 31
+            np.testing.assert_allclose(out["F_hat"], np.mean(residuals, axis=0), rtol=1e-9,
+                                       atol=1e-7)
+
+
+def test_an_impact_restarts_the_observer_and_settle_samples_wait_one_more(sub_sim):
+    """A domain switch clears the estimate (its first sample is not differenced); with
+    settle_samples = 1 the second sample of a domain is not either; a NaN sample is
+    skipped and the next good one closes the longer interval."""
+    from drake_prosthesis.models.names import PS
+
+    T = 1e-3
+    rng = np.random.default_rng(8)
+    q, v, u, JtL = rng.normal(size=sub_sim.nq) * 0.2, np.zeros(sub_sim.nv), [10.0], \
+        np.zeros(sub_sim.nv)
+    for settle in (0, 1):
+        obs = _Held(sub_sim, T, 20.0, settle=settle)
+        counts = [obs.tick(k, q, v, u, JtL, PNS)["count"][0] for k in range(4)]
+        counts += [obs.tick(k, q, v, u, JtL, PS)["count"][0] for k in range(4, 8)]
+        expected = [0, 1, 2, 3, 0, 1, 2, 3] if settle == 0 else [0, 0, 1, 2, 0, 0, 1, 2]
+        assert counts == expected, settle
+    obs = _Held(sub_sim, T, 20.0)
+    for k in range(3):
+        obs.tick(k, q, v, u, JtL, PNS)
+    held = obs.tick(3, np.full(sub_sim.nq, np.nan), v, u, JtL, PNS)
+    assert held["count"][0] == 2                       # the NaN sample added nothing
+    after = obs.tick(4, q, v, u, JtL, PNS)
+    assert after["count"][0] == 3
+    np.testing.assert_allclose(after["F_hat"], -(sub_sim.B @ np.asarray(u)) -
+                               _gravity(sub_sim, q), rtol=1e-9, atol=1e-7)
