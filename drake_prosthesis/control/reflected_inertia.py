@@ -34,10 +34,10 @@ Forms (``ReflectedInertiaConfig.form``):
   the human's torques drop out with the interface wrench: with Ψ = [B_r
   J_intᵀ], S = [B_s  J_cᵀ] and Q = (I − S S⁺) Ψ,
       Pᵀ = Φᵀ − Φᵀ Ψ (Qᵀ Ψ)⁻¹ Qᵀ + z̄ wᵀ / (wᵀ Φ z̄),
-  so Pᵀ Ψ = 0 and Pᵀ S = Φᵀ S = [B̄  J̄_hᵀ]; the first two terms have rank 3
-  (the directions of S), z̄ ⟂ B̄, J̄_hᵀ and w ⟂ Ψ, S (unit) add the fourth
-  equation, scaled so that z̄ᵀ Pᵀ Φ z̄ gains 1 whatever the singular vectors'
-  signs:
+  so Pᵀ Ψ = 0 and Pᵀ S = Φᵀ S = [B̄  J̄_hᵀ]; the first two terms keep the
+  three equations along S (they also map w to Φᵀ w), z̄ ⟂ B̄, J̄_hᵀ and
+  w ⟂ Ψ, S (unit) add the fourth equation, scaled so that z̄ᵀ Pᵀ Φ z̄ gains 1
+  whatever the singular vectors' signs:
   D̄_aug = Pᵀ D Φ, H̄_aug = Pᵀ (D c + H), with eq. 4's own torque and contact
   columns. This is the coupled closed loop of a human enforcing the gait's
   virtual constraints, its reaction to u_s included (D̄_aug is not symmetric).
