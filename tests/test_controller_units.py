@@ -731,7 +731,8 @@ def test_force_source_is_the_most_any_law_needs_and_only_the_oracle_gets_f_f(
 def test_stance_prior_solves_the_qp_with_the_last_stances_first_residual_or_zero(sub_sim,
                                                                                  prior):
     """-fest-ri's ticks without an estimate: "last-stance" solves the QP with the first
-    residual the last stance used (PD on the first stance of a run), "zero" with 𝓕 = 0."""
+    residual the last stance used (PD on a run's first stance, even one that starts after
+    a swing), "zero" with 𝓕 = 0. Each stance's first residual replaces the prior."""
     from drake_prosthesis.control.reflected_inertia import ReflectedInertiaConfig
 
     T = 1e-3
@@ -739,27 +740,34 @@ def test_stance_prior_solves_the_qp_with_the_last_stances_first_residual_or_zero
                 reflected_inertia=ReflectedInertiaConfig(prior=prior))
     tick.ctrl.GetInputPort("net_force").FixValue(tick.context, np.zeros(sub_sim.nv))
     q, v = _stance_state(sub_sim)
-    first = tick.run(0.0)["d"]
-    assert first.fallback == float(prior == "last-stance")
-    first_residual = tick.F_hat.copy()
-    assert tick.run(T)["F_used"] == pytest.approx(first_residual)
-    tick.F_hat = np.array([-7.0, -150.0, 2.0, 0.5])   # later residuals of the same stance
-    tick.set(q, v, PS)
-    assert tick.run(2 * T)["F_used"] == pytest.approx(tick.F_hat)
-    tick.set(q, v, PNS)
-    tick.run(3 * T)
-    tick.set(q, v, PS)
-    r = tick.run(4 * T)                         # the next stance's first tick
-    expected = first_residual if prior == "last-stance" else np.zeros(sub_sim.nv)
-    d = r["d"]
-    assert d.fallback == 0.0 and d.estimate_available == 0.0 and d.qp_solved == 1.0
-    assert r["F_used"] == pytest.approx(expected)
     c = tick.config
     qp = IDCLFQP(ProsthesisSubsystem(sub_sim), tick.ctrl.clf, np.array([U_MAX]),
                  QPWeights(c.qp_sigma, c.qp_rho, c.qp_max_iter, scale_dynamics=True,
-                           adaptive_rho_interval=50, admm_rho=1e-3)).solve(
-        q, v, GAIT.domain("ps").prosthesis_part(), expected)
-    assert r["u_s"] == pytest.approx(np.clip(qp.u, -U_MAX, U_MAX), abs=1e-4)
+                           adaptive_rho_interval=50, admm_rho=1e-3))
+    residuals = [np.array([3.0, -200.0, 4.0, 1.0]), np.array([-5.0, -320.0, 9.0, -2.0]),
+                 np.array([1.0, -90.0, -3.0, 0.5])]
+    k, expected = 0, None
+    for first_residual in residuals:
+        tick.set(q, v, PNS)
+        tick.run(k * T)                          # a swing tick before each stance
+        tick.set(q, v, PS)
+        r = tick.run((k + 1) * T)                # the stance's first tick: no estimate
+        d = r["d"]
+        if prior == "last-stance" and expected is None:
+            assert d.fallback == 1.0 and d.qp_solved == 0.0   # no stance before: PD
+        else:
+            want = np.zeros(sub_sim.nv) if prior == "zero" else expected
+            assert d.fallback == 0.0 and d.estimate_available == 0.0 and d.qp_solved == 1.0
+            assert r["F_used"] == pytest.approx(want)
+            u = qp.solve(q, v, GAIT.domain("ps").prosthesis_part(), want).u
+            assert r["u_s"] == pytest.approx(np.clip(u, -U_MAX, U_MAX), abs=1e-4)
+        tick.F_hat = first_residual
+        tick.set(q, v, PS)
+        assert tick.run((k + 2) * T)["F_used"] == pytest.approx(first_residual)
+        tick.F_hat = first_residual + 50.0       # later residuals of the same stance
+        tick.set(q, v, PS)
+        assert tick.run((k + 3) * T)["F_used"] == pytest.approx(first_residual + 50.0)
+        expected, k = first_residual, k + 4
 
 
 # --- what the run after festri and perf15 left alive ----------------------------------
