@@ -76,13 +76,11 @@ SWING_FORCES = ("exact", "estimate", "none")
 FORCE_SOURCES = ("none", "estimator", "oracle")
 #: The force each stance law needs (eq. 8: none or exact F_f; eq. 9: 𝓕^est).
 STANCE_FORCE = {"pd": "none", "id-clf-qp": "none", "id-clf-qp-ff": "oracle",
-                "id-clf-qp-fest": "estimator", "id-clf-qp-fest-ri": "estimator",
                 **{law: "estimator" for law in FORCE_ESTIMATORS}, "id-clf-qp-ffx": "oracle"}
 #: The interaction term each QP stance law puts into eq. 4 ("exact-affine": J̄_fᵀ(F⁰ +
 #: G u_s), the exact F_f as a function of the QP's own torque, the oracle's ``F_f_affine``).
-STANCE_TERM = {"id-clf-qp": "none", "id-clf-qp-ff": "exact", "id-clf-qp-fest": "estimate",
-               "id-clf-qp-fest-ri": "estimate", **{law: "estimate" for law in FORCE_ESTIMATORS},
-               "id-clf-qp-ffx": "exact-affine"}
+STANCE_TERM = {"id-clf-qp": "none", "id-clf-qp-ff": "exact",
+               **{law: "estimate" for law in FORCE_ESTIMATORS}, "id-clf-qp-ffx": "exact-affine"}
 #: OSQP settings of the -fest-ri QP, whose model carries the human (``QPWeights``).
 REFLECTED_QP = {"scale_dynamics": True, "adaptive_rho_interval": 50, "admm_rho": 1e-3}
 #: The force of each ``swing_force`` setting of the swing feedback linearization.
@@ -346,8 +344,7 @@ class ProsthesisController(LeafSystem):
         if domain == PS:
             cmd = self._stance(context, q, v, first_tick, d,
                                prior if old.prior_held else None)
-            if self._stance_prior() == "last-stance" and d.estimate_available and \
-                    not memory.prior_captured:
+            if self.carries_stance_prior and d.estimate_available and not memory.prior_captured:
                 prior = cmd.force.copy()  # this stance's first residual: the next's prior
                 memory.prior_held = memory.prior_captured = 1.0
         else:
