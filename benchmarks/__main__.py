@@ -7,7 +7,8 @@ walking), ``gait`` (the gait solve, ``bench_gait``), ``memory`` (peak RSS of a 2
 number of steps: a + b·steps, R²); issue 15's ``plant`` (the plant's derivative,
 Drake's stance-pinned path against the eq. 1-3 KKT reference, paired), ``highrate``
 (a 20-step id-clf-qp-fest run at 20 kHz) and ``compare`` (compare's runs on 1 and
-2 workers). Every row is median / min / max over the repeats of
+2 workers), ``floor`` (the real-time factor the architecture allows at all:
+benchmarks/floor.py). Every row is median / min / max over the repeats of
 this run; ratios are taken within this run. ``--quick`` is a smoke test: fewer repeats
 and shorter runs (its numbers are not the targets' conditions).
 """
@@ -19,7 +20,8 @@ import statistics
 import sys
 import time
 
-BENCHMARKS = ("tick", "sim", "gait", "memory", "scaling", "plant", "highrate", "compare")
+BENCHMARKS = ("tick", "sim", "gait", "memory", "scaling", "plant", "highrate", "compare",
+              "floor")
 
 #: Issue 7's targets.
 TICK_TARGET_US = 150.0
@@ -223,9 +225,44 @@ def bench_compare(table: Table, quick: bool) -> None:
               fmt="{:.2f}")
 
 
+def bench_floor(table: Table, quick: bool) -> None:
+    from benchmarks import floor
+    from drake_prosthesis.models.generation import model_path
+    from drake_prosthesis.models.params import load_model_params
+
+    sim_s, walk_s, n_calls = (0.5, 1.0, 200) if quick else (5.0, 10.0, 3000)
+    rates = {f"{r / 1e3:g} kHz": floor.structure_floor(r, sim_s * 1e3 / r)
+             for r in (1e3, HIGH_RATE_HZ)}
+    for name, r in rates.items():
+        table.add(f"floor: empty-physics diagram at {name}, CPU per sim s", "s",
+                  [r["cpu_per_sim_s"]], fmt="{:.3f}")
+        table.add(f"floor: its derivative evaluations per sim ms ({name})", "",
+                  [r["evals_per_ms"]], fmt="{:.2f}")
+    urdf = str(model_path(load_model_params(None), "human_prosthesis", "sim"))
+    calls = floor.drake_call_times(urdf, n_calls)
+    table.add("floor: Drake calls one derivative evaluation needs (CPU)", "µs", calls)
+    walk = floor.real_walk_evaluations(walk_s)
+    log(f"floor: paper-sim -ff walk, {walk['evals_per_ms']:.2f} evaluations per sim ms")
+    table.add("floor: paper-sim -ff walk, derivative evaluations per sim ms", "",
+              [walk["evals_per_ms"]], fmt="{:.2f}")
+    table.add("floor: paper-sim -ff walk, CPU per sim s (whole call)", "s",
+              [walk["cpu_per_sim_s"]], fmt="{:.2f}")
+    kkt = floor.kkt_solve_times(n_calls)
+    table.add("floor: eq. 3's KKT solve in numpy (CPU)", "µs", kkt)
+    one = rates["1 kHz"]["cpu_per_sim_s"]
+    drake_us, kkt_us = statistics.median(calls), statistics.median(kkt)
+    bounds = (("free controller, the human sharing the plant's calls, KKT free", 0.0, drake_us),
+              (f"tick at {TICK_CPU_TARGET_US:g} µs, the human's own model (as built)",
+               TICK_CPU_TARGET_US, 2 * (drake_us + kkt_us)))
+    for what, tick_us, per_eval_us in bounds:
+        bound = floor.rtf_bound(one, walk["evals_per_ms"], per_eval_us, tick_us)
+        table.add(f"floor: RTF bound (CPU): {what}", "×", [bound], f"≥ {RTF_CPU_TARGET:g}",
+                  bound >= RTF_CPU_TARGET, fmt="{:.2f}")
+
+
 RUNNERS = {"tick": bench_tick, "sim": bench_sim, "gait": bench_gait, "memory": bench_memory,
            "scaling": bench_scaling, "plant": bench_plant, "highrate": bench_highrate,
-           "compare": bench_compare}
+           "compare": bench_compare, "floor": bench_floor}
 
 
 def main(argv: list[str] | None = None) -> int:

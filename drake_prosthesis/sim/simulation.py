@@ -108,6 +108,10 @@ def simulate(config: ScenarioConfig, *, html: bool = False, progress: bool = Fal
     summary = summarize(config, plant, plant.GetMyContextFromRoot(root), logs, wall,
                         stop["reason"], interrupted)
     summary["error"] = stop.get("error")
+    integrator = simulator.get_integrator()
+    summary["diagnostics"]["derivative_evaluations"] = int(
+        integrator.get_num_derivative_evaluations())
+    summary["diagnostics"]["integrator_steps"] = int(integrator.get_num_steps_taken())
     if config.push.active:
         push = built.diagram.GetSubsystemByName("torso_push")
         t0 = push.start_time(push.GetMyContextFromRoot(root))
