@@ -59,6 +59,9 @@ FALL_CAUSES = ("hip too low", "torso too low", "left knee on the ground",
 FALL_POINTS = ("shoulder", "left_shank", "prosthesis_shank")
 #: How the plant solves eq. 1-3 (``PlantConfig.dynamics``).
 DYNAMICS = ("drake", "reference")
+#: Which true plant runs (``PlantConfig.kind``): this rigid hybrid one, or the discrete
+#: MultibodyPlant with compliant foot contact behind the same ports (``contact_plant``).
+PLANT_KINDS = ("hybrid", "multibody-contact")
 
 
 @dc.dataclass
@@ -76,8 +79,13 @@ class PlantConfig:
     #: How eq. 1-3 are solved: "drake" (Drake's C++ on the stance-pinned chain) or
     #: "reference" (the KKT system assembled in Python); the same physics.
     dynamics: str = "drake"
+    #: The true plant: "hybrid" (this one) or "multibody-contact" (``contact_plant``).
+    kind: str = "hybrid"
 
     def validate(self, path: str) -> None:
+        if self.kind not in PLANT_KINDS:
+            raise UserError(f"{path}kind must be one of {', '.join(PLANT_KINDS)}, "
+                            f"not '{self.kind}'")
         if self.dynamics not in DYNAMICS:
             raise UserError(f"{path}dynamics must be one of {', '.join(DYNAMICS)}, "
                             f"not '{self.dynamics}'")

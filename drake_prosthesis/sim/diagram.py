@@ -43,9 +43,10 @@ from drake_prosthesis.control.prosthesis_controller import (
 )
 from drake_prosthesis.gait.gait_file import DEFAULT_GAIT_FILE, Gait, load_gait
 from drake_prosthesis.hardware.ideal_sensors import IdealSensors
-from drake_prosthesis.models.generation import model_path
+from drake_prosthesis.models.generation import generate_urdf, model_path
 from drake_prosthesis.models.model_error import true_plant_params
 from drake_prosthesis.models.params import ModelParams, load_model_params
+from drake_prosthesis.plant.contact_plant import ContactPlant
 from drake_prosthesis.plant.hybrid_plant import HumanProsthesisPlant
 from drake_prosthesis.plant.planar_model import PlanarModel
 from drake_prosthesis.prosthesis.prosthesis import SOCKET_WRENCH, Prosthesis
@@ -72,7 +73,7 @@ GROUND_RGBA = np.array([0.55, 0.6, 0.55, 1.0])
 @dc.dataclass
 class BuiltDiagram:
     diagram: Diagram
-    plant: HumanProsthesisPlant
+    plant: HumanProsthesisPlant | ContactPlant
     loggers: dict[str, VectorLogSink]
     scene_graph: SceneGraph | None = None
     visualizer: MeshcatVisualizer | None = None
@@ -96,9 +97,9 @@ def build_diagram(config: ScenarioConfig, meshcat: Meshcat | None = None,
         raise UserError(f"unknown diagram detail '{detail}' (valid: {', '.join(DETAILS)})")
     builder = DiagramBuilder()
     params = load_model_params(config.params_file or None)
-    urdf = model_path(true_plant_params(params, config.model_error), "human_prosthesis",
-                      config.model_config)
-    plant = builder.AddNamedSystem("plant", HumanProsthesisPlant(PlanarModel(urdf), config.plant))
+    true_params = true_plant_params(params, config.model_error)
+    urdf = model_path(true_params, "human_prosthesis", config.model_config)
+    plant = builder.AddNamedSystem("plant", make_plant(config, true_params, urdf))
     built = BuiltDiagram(None, plant, {})
     if config.controller == "zero-torque":
         add_zero_torque(builder, plant)
@@ -121,6 +122,17 @@ def build_diagram(config: ScenarioConfig, meshcat: Meshcat | None = None,
     built.diagram = builder.Build()
     built.diagram.set_name(f"drake_prosthesis[{config.name}]")
     return built
+
+
+def make_plant(config: ScenarioConfig, true_params: ModelParams, urdf
+               ) -> HumanProsthesisPlant | ContactPlant:
+    """The true plant of ``config.plant.kind``: the rigid hybrid one, or the
+    compliant-contact MultibodyPlant (the same model, the interface welded)."""
+    if config.plant.kind == "multibody-contact":
+        welded = generate_urdf(true_params, "human_prosthesis", config.model_config,
+                               weld_interface=True)
+        return ContactPlant(PlanarModel(urdf), welded, config.plant, config.contact)
+    return HumanProsthesisPlant(PlanarModel(urdf), config.plant)
 
 
 def add_zero_torque(builder: DiagramBuilder, plant: HumanProsthesisPlant) -> None:

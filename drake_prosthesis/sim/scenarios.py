@@ -21,6 +21,7 @@ from drake_prosthesis.control.reflected_inertia import ReflectedInertiaConfig
 from drake_prosthesis.hardware.faults import SENSOR_FAULTS, FaultConfig
 from drake_prosthesis.hardware.hardware_config import HardwareConfig
 from drake_prosthesis.models.model_error import ModelError
+from drake_prosthesis.plant.contact_plant import ContactPlantConfig
 from drake_prosthesis.plant.hybrid_plant import PlantConfig
 from drake_prosthesis.prosthesis.config import ProsthesisConfig
 from drake_prosthesis.sim.disturbance import PushConfig
@@ -82,6 +83,8 @@ class ScenarioConfig:
     #: Model configuration: "sim" (ankles locked, point feet) or "full".
     model_config: str = "sim"
     plant: PlantConfig = dc.field(default_factory=PlantConfig)
+    #: The compliant-contact plant's settings (read when ``plant.kind: multibody-contact``).
+    contact: ContactPlantConfig = dc.field(default_factory=ContactPlantConfig)
     initial: InitialPose = dc.field(default_factory=InitialPose)
     integrator: IntegratorConfig = dc.field(default_factory=IntegratorConfig)
     #: Stop after this many steps (impacts) or this much simulated time.
