@@ -1,6 +1,6 @@
 """The interaction force F_f of two runs side by side, step by step (docs/contact_plant.md).
 
-    python -m tools.contact_compare hybrid.npz contact.npz [--names hybrid contact]
+    python -m tools.contact_compare hybrid.npz contact.npz [--names hybrid contact] [--steps N]
 
 Each argument is a ``simulate --log`` file. Per run: the step durations, and over the
 prosthesis stance (ps) the mean and the extreme of each F_f component (F_x, F_z, M_y: the
@@ -51,10 +51,12 @@ def summary(log) -> dict:
             "strike_peak_N": float(np.median(peaks)) if peaks else float("nan")}
 
 
-def phase_difference(a, b) -> tuple[np.ndarray, np.ndarray, int]:
-    """RMS of F_f(b) − F_f(a) and RMS of F_f(a), per component, at matching step phases."""
+def phase_difference(a, b, max_steps: int | None = None
+                     ) -> tuple[np.ndarray, np.ndarray, int]:
+    """RMS of F_f(b) − F_f(a) and RMS of F_f(a), per component, at matching step phases
+    (over the first ``max_steps`` steps both completed, or all of them)."""
     sa, sb = steps_of(a), steps_of(b)
-    n = min(len(sa), len(sb))
+    n = min(len(sa), len(sb), max_steps or len(sa))
     diffs, refs = [], []
     phase = np.linspace(0.0, 1.0, PHASE_SAMPLES, endpoint=False)
     for k in range(n):
@@ -76,6 +78,8 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("logs", nargs=2)
     parser.add_argument("--names", nargs=2, default=("first", "second"))
+    parser.add_argument("--steps", type=int, default=None,
+                        help="compare over the first N steps only")
     args = parser.parse_args(argv)
     logs = [np.load(path, allow_pickle=True) for path in args.logs]
     for name, log in zip(args.names, logs, strict=True):
@@ -86,7 +90,7 @@ def main(argv: list[str] | None = None) -> None:
                   f"max {s['ps_max'][i]:9.2f}")
         print(f"  |F_f| (x, z) peak in the {IMPACT_WINDOW_S * 1e3:.0f} ms after a strike "
               f"(median over strikes): {s['strike_peak_N']:.1f} N")
-    rms_d, rms_a, n = phase_difference(*logs)
+    rms_d, rms_a, n = phase_difference(*logs, args.steps)
     print(f"{args.names[1]} − {args.names[0]}, F_f at matching step phases over {n} steps:")
     for i, c in enumerate(COMPONENTS):
         print(f"  {c:10s} RMS difference {rms_d[i]:8.2f}  (RMS of {args.names[0]}: "

@@ -90,20 +90,24 @@ class ContactPlantConfig:
 
     Sources and estimates:
 
-    * ``time_step_s`` 1 ms: Drake's ``MultibodyPlantConfig`` default time step, and
-      the rate of paper-sim's prosthesis; the contact's vertical mode (k below,
-      ~75 kg on one foot: 52 rad/s, 0.12 s period) is resolved a hundredfold.
+    * ``time_step_s`` 1 ms: Drake's ``MultibodyPlantConfig`` default time step, the rate
+      of paper-sim's prosthesis; the body's vertical mode on one foot (k below, 79 kg:
+      80 rad/s, a 79 ms period) is resolved 79-fold. A plant step at a controller's
+      tick uses the torque held from before that tick's update (Drake updates
+      simultaneous events from one state), so the loop has one plant step more delay
+      than on the hybrid plant; ``time_step_s`` a fraction of the tick shrinks it.
     * ``approximation`` "lagged": Drake's default discrete contact approximation
       (``MultibodyPlantConfig.discrete_contact_approximation``), solved by SAP, with
       Hunt-Crossley dissipation (``sap`` would use a relaxation time instead).
-    * ``point_stiffness_n_per_m`` 2e5 N/m: an ESTIMATE for a shod foot on a hard
-      floor: about 3.7 mm of static compression under the default subject's full
-      weight on one sole (736 N), the order of a heel pad plus shoe sole under body
-      weight (a few mm to ~1 cm). Drake's own estimate from its default
-      ``penetration_allowance`` (1 mm) would be ~7e5 N/m.
-    * ``dissipation_s_per_m`` 2 s/m: an ESTIMATE (Hunt-Crossley d; the force is
-      k δ (1 + d δ̇)): a 0.3 m/s touchdown keeps about 1 − (2/3) d v ≈ 0.6 of its
-      speed in restitution, a soft, mostly plastic foot strike.
+    * ``point_stiffness_n_per_m`` 5e5 N/m and ``dissipation_s_per_m`` 10 s/m: Drake's own
+      choice for this model when a geometry states none (``MultibodyPlant``'s
+      ``EstimatePointContactParameters`` from ``MultibodyPlantConfig.penetration_allowance``
+      = 1 mm: k = m_max g / δ = 50.85 kg · 9.81 / 1 mm = 4.99e5 N/m, the heaviest body
+      being the torso; d = 1 / (δ √(g/δ)) = 10.1 s/m, critical damping of m_max on k).
+      The foot then compresses 1.6 mm under the whole body (777 N) and a 0.3 m/s strike
+      keeps no rebound (d v = 3 > 1: Hunt-Crossley's force k δ (1 + d δ̇) vanishes on
+      the way out). A shod heel is softer (a few mm under body weight), so this is the
+      stiff end of plausible; docs/contact_plant.md measures 2e5-1e6 N/m, 2-50 s/m.
     * ``friction`` 0.8 (static = dynamic): rubber sole on a dry floor, ESTIMATE; above
       the 0.6 that the gait was optimized within (``gait_design.optimization``), so
       the gait's stance does not rely on slipping.
@@ -115,8 +119,8 @@ class ContactPlantConfig:
 
     time_step_s: float = 1e-3
     approximation: str = "lagged"
-    point_stiffness_n_per_m: float = 2e5
-    dissipation_s_per_m: float = 2.0
+    point_stiffness_n_per_m: float = 5e5
+    dissipation_s_per_m: float = 10.0
     friction: float = 0.8
     sphere_radius_m: float = 0.005
     touchdown_n: float = 37.0
@@ -133,6 +137,16 @@ class ContactPlantConfig:
             raise UserError(f"{path}dissipation_s_per_m must be >= 0")
         if self.liftoff_n >= self.touchdown_n:
             raise UserError(f"{path}liftoff_n must be below touchdown_n (the hysteresis)")
+
+
+def describe_plant(plant: PlantConfig, contact: ContactPlantConfig) -> str:
+    """One line for a summary: which true plant ran (and, for the contact plant, the
+    step that samples every law feeding it, a continuous human's included)."""
+    if plant.kind != "multibody-contact":
+        return "hybrid (rigid contact and impacts)"
+    return (f"multibody-contact ({contact.approximation}, k {contact.point_stiffness_n_per_m:g} "
+            f"N/m, d {contact.dissipation_s_per_m:g} s/m, mu {contact.friction:g}; "
+            f"time step {contact.time_step_s * 1e3:g} ms, every input sampled at it)")
 
 
 def build_contact_multibody_plant(builder: DiagramBuilder, welded_urdf: str,

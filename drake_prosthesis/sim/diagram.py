@@ -59,6 +59,8 @@ from drake_prosthesis.sim.scenarios import ScenarioConfig
 #: "loop": plant, human, prosthesis, oracle, push; "full": and taps, loggers, geometry.
 DETAILS = ("loop", "full")
 LOGGED_PORTS = ("x", "domain", "steps", "F_f", "lambda_g", "constraint_residual")
+#: Logged too where the plant has them (the contact plant: each foot's ground force).
+OPTIONAL_PLANT_PORTS = ("foot_forces",)
 #: Signals logged at the prosthesis's rate: log key → (system, port).
 TICK_LOGS = {"diagnostics": ("prosthesis", "diagnostics"), "u_s": ("prosthesis", "u_command"),
              "Jh_T_lambda": ("prosthesis", "Jh_T_lambda"), "F_used": ("prosthesis", "F_used"),
@@ -210,7 +212,7 @@ def add_taps_and_loggers(builder: DiagramBuilder, built: BuiltDiagram, config: S
     if joint_space:
         add_force_truth(builder, plant, built.gait, built.prosthesis, mid_tick)
     log = _logger(builder)
-    for name in LOGGED_PORTS:
+    for name in LOGGED_PORTS + tuple(p for p in OPTIONAL_PLANT_PORTS if plant.HasOutputPort(p)):
         built.loggers[name] = log(plant.GetOutputPort(name), f"log_{name}", config.log_period_s)
     if built.prosthesis is not None:
         human = builder.GetSubsystemByName("human_controller")

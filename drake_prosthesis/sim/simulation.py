@@ -13,10 +13,16 @@ from pydrake.systems.framework import EventStatus
 
 from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.gait.gait_file import Gait
+from drake_prosthesis.plant.contact_plant import describe_plant
 from drake_prosthesis.plant.hybrid_plant import DOMAINS, PS, HumanProsthesisPlant
 from drake_prosthesis.plant.impact_map import impact_map
 from drake_prosthesis.prosthesis.protocol import ControllerFactory
-from drake_prosthesis.sim.diagram import LOGGED_PORTS, BuiltDiagram, build_diagram
+from drake_prosthesis.sim.diagram import (
+    LOGGED_PORTS,
+    OPTIONAL_PLANT_PORTS,
+    BuiltDiagram,
+    build_diagram,
+)
 from drake_prosthesis.sim.metrics import controller_metrics, swing_summary
 from drake_prosthesis.sim.scenarios import InitialPose, ScenarioConfig
 
@@ -182,7 +188,8 @@ def collect_logs(built: BuiltDiagram, root) -> dict[str, np.ndarray]:
     logs = {}
     for name, logger in built.loggers.items():
         log = logger.FindLog(root)
-        time_key = "t" if name in LOGGED_PORTS or name == "human_y" else "t_ticks"
+        plant_rate = name in LOGGED_PORTS or name in OPTIONAL_PLANT_PORTS or name == "human_y"
+        time_key = "t" if plant_rate else "t_ticks"
         logs.setdefault(time_key, log.sample_times().copy())
         logs[name] = log.data().T.copy()
     model = built.plant.model
@@ -199,6 +206,7 @@ def summarize(config: ScenarioConfig, plant: HumanProsthesisPlant, plant_context
         "scenario": config.name,
         "controller": config.controller,
         "human_timing": config.human.describe() if config.controller != "zero-torque" else None,
+        "plant": describe_plant(config.plant, config.contact),
         "steps_completed": int(h.steps),
         "fell": bool(h.fell),
         "fall_time_s": float(h.t_fall) if h.fell else None,
