@@ -15,7 +15,7 @@ from drake_prosthesis.gait.gait_file import load_gait
 from drake_prosthesis.models.generation import generate_urdf
 from drake_prosthesis.models.params import ModelParams
 from drake_prosthesis.plant.contact_plant import ContactPlant, ContactPlantConfig
-from drake_prosthesis.plant.hybrid_plant import PNS, PS, HumanProsthesisPlant, PlantConfig
+from drake_prosthesis.plant.hybrid_plant import PS, HumanProsthesisPlant, PlantConfig
 from drake_prosthesis.sim.scenarios import load_scenario
 from drake_prosthesis.sim.simulation import gait_initial_state
 
@@ -182,4 +182,3 @@ def test_plant_kind_is_validated(tmp_path):
     good.write_text("plant:\n  kind: multibody-contact\ncontact:\n  time_step_s: 0.0005\n")
     config = load_scenario("paper-sim", good)
     assert config.plant.kind == "multibody-contact" and config.contact.time_step_s == 5e-4
-    assert PNS != PS

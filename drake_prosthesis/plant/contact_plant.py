@@ -159,6 +159,11 @@ def build_contact_multibody_plant(builder: DiagramBuilder, welded_urdf: str,
         time_step=config.time_step_s, contact_model="point",
         discrete_contact_approximation=config.approximation), builder)
     Parser(plant).AddModelsFromString(welded_urdf, "urdf")
+    # A discrete MultibodyPlant clamps its actuation to the URDF's effort limits; the
+    # hybrid plant applies what it is given (the prosthesis's motor drive clamps its
+    # own), so the human here must not meet a limit the rigid plant's human does not.
+    for index in plant.GetJointActuatorIndices():
+        plant.get_joint_actuator(index).set_effort_limit(np.inf)
     # Drake combines two point-contact stiffnesses in series (k₁k₂/(k₁+k₂)) and the
     # dissipations weighted by them: a floor GROUND_STIFFNESS_RATIO times stiffer than
     # the foot leaves the contact the foot's (k and d to 1e-4).
