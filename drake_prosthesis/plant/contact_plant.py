@@ -272,7 +272,11 @@ class ContactAdapter(LeafSystem):
         return x
 
     def qv(self, context) -> tuple[np.ndarray, np.ndarray]:
-        return self.planar_state(self.state_port.Eval(context))
+        x = self.state_port.Eval(context)
+        if not np.all(np.isfinite(x)):   # a clean stop: a NaN state aborts Drake's queries
+            raise RuntimeError(f"the contact plant's state is not finite at t = "
+                               f"{context.get_time():.4f} s")
+        return self.planar_state(x)
 
     def hybrid(self, context) -> HybridState:
         return HybridState(context.get_discrete_state(self._hybrid).get_value().copy())
@@ -324,6 +328,9 @@ class ContactAdapter(LeafSystem):
         u = np.zeros(self.mbp.num_actuated_dofs())
         u[self._act_r] = self.u_r_port.Eval(context)
         u[self._act_s] = self.u_s_port.Eval(context)
+        if not np.all(np.isfinite(u)):
+            raise RuntimeError(f"the contact plant's torque input is not finite at t = "
+                               f"{context.get_time():.4f} s: {u}")
         output.SetFromVector(u)
 
     def _generalized_force(self, context, output: BasicVector) -> None:
