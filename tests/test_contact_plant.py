@@ -17,7 +17,7 @@ from drake_prosthesis.models.params import ModelParams
 from drake_prosthesis.plant.contact_plant import ContactPlant, ContactPlantConfig
 from drake_prosthesis.plant.hybrid_plant import PS, HumanProsthesisPlant, PlantConfig
 from drake_prosthesis.sim.scenarios import load_scenario
-from drake_prosthesis.sim.simulation import gait_initial_state
+from drake_prosthesis.sim.simulation import gait_initial_state, simulate
 
 GRAVITY = 9.81
 
@@ -182,3 +182,18 @@ def test_plant_kind_is_validated(tmp_path):
     good.write_text("plant:\n  kind: multibody-contact\ncontact:\n  time_step_s: 0.0005\n")
     config = load_scenario("paper-sim", good)
     assert config.plant.kind == "multibody-contact" and config.contact.time_step_s == 5e-4
+
+
+def test_paper_sim_runs_on_the_contact_plant(tmp_path):
+    """build_diagram wires the contact plant into the paper's loop (human, prosthesis with
+    the F_f oracle, the true-force tap, loggers) and the summary names the plant."""
+    config_file = tmp_path / "contact.yaml"
+    config_file.write_text("plant:\n  kind: multibody-contact\nmax_sim_time_s: 0.05\n")
+    config = load_scenario("paper-sim", config_file, controller="id-clf-qp-ff")
+    result = simulate(config)
+    s = result.summary
+    assert s["error"] is None and not s["fell"] and s["stop_reason"] == "time limit"
+    assert s["plant"].startswith("multibody-contact (lagged, k 500000 N/m")
+    assert result.logs["foot_forces"].shape == (len(result.logs["t"]), 4)
+    # the stance (prosthesis) foot carries the body: more than half its weight at the end
+    assert result.logs["foot_forces"][-1, 1] > 0.5 * 777.0
