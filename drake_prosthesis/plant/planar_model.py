@@ -147,6 +147,8 @@ class PlanarModel:
         q = np.asarray(q, dtype=float)
         key = q.tobytes()
         if key != self._q_key:
+            if not np.all(np.isfinite(q)):   # Drake would abort the process (DRAKE_DEMAND)
+                raise ValueError(f"PlanarModel: a non-finite state q = {q}")
             self.plant.SetPositions(self.context, q)
             self._q_key = key
             self._memo_q.clear()
@@ -156,6 +158,8 @@ class PlanarModel:
         v = np.asarray(v, dtype=float)
         key = v.tobytes()
         if key != self._v_key:
+            if not np.all(np.isfinite(v)):
+                raise ValueError(f"PlanarModel: a non-finite velocity v = {v}")
             self.plant.SetVelocities(self.context, v)
             self._v_key = key
             self._memo_v.clear()
