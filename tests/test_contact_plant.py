@@ -109,6 +109,8 @@ def test_standing_posture_carries_the_body_weight(standing, full_sim):
     weight = plant.mbp.CalcTotalMass(plant.GetSubsystemContext(plant.mbp, context)) * GRAVITY
     q, _ = plant.qv(context)   # the planar model's mass: the same bodies
     assert weight == pytest.approx(full_sim.plant.CalcTotalMass(full_sim.context_at(q)) * GRAVITY)
+    print(f"standing: {f[1]:.2f} + {f[3]:.2f} = {f[1] + f[3]:.3f} N against {weight:.3f} N "
+          f"({(f[1] + f[3]) / weight - 1:+.1e}), max |v| {np.abs(v).max():.1e}")
     assert f[1] > 0.2 * weight and f[3] > 0.2 * weight, "both feet should carry load"
     assert f[1] + f[3] == pytest.approx(weight, rel=0.01)
     assert abs(f[0] + f[2]) < 0.01 * weight   # no net horizontal force at rest
@@ -166,6 +168,8 @@ def test_socket_wrench_matches_the_hybrid_plants_F_f_at_a_static_pose(standing, 
         hybrid.GetInputPort("external_force").FixValue(hc, external)
         assert np.abs(hybrid.solution(hc).vdot).max() < 0.05, "the hybrid should be at rest"
         F_f, lam_g = hybrid.multipliers(hc)
+        print(f"{dynamics}: F_f hybrid {np.round(F_f, 4)}, contact {np.round(F_f_contact, 4)}; "
+              f"lambda_g hybrid {np.round(lam_g, 4)}, contact {np.round(lam_contact, 4)}")
         # 0.1 N, 0.01 N m: what is left of the settling after 3 s (|q̇| < 1e-3).
         np.testing.assert_allclose(F_f_contact[:2], F_f[:2], atol=0.1)
         assert F_f_contact[2] == pytest.approx(F_f[2], abs=0.01)
