@@ -224,8 +224,8 @@ class ContactAdapter(LeafSystem):
         self._foot_body = {d: int(mbp.GetBodyByName(s).index()) for d, s in feet.items()}
         self.standing_hip_height = _standing_hip_height(model, feet[PS])
 
-        self._hybrid = self.DeclareDiscreteState(len(HybridState._fields))
-        self._detector = self.DeclareDiscreteState(len(DetectorState._fields))
+        self.hybrid_index = self.DeclareDiscreteState(len(HybridState._fields))
+        self.detector_index = self.DeclareDiscreteState(len(DetectorState._fields))
         self.u_r_port = self.DeclareVectorInputPort("u_r", len(self.human_actuators))
         self.u_s_port = self.DeclareVectorInputPort("u_s", len(self.prosthesis_actuators))
         self.external_port = self.DeclareVectorInputPort("external_force", model.nv)
@@ -279,7 +279,7 @@ class ContactAdapter(LeafSystem):
         return self.planar_state(x)
 
     def hybrid(self, context) -> HybridState:
-        return HybridState(context.get_discrete_state(self._hybrid).get_value().copy())
+        return HybridState(context.get_discrete_state(self.hybrid_index).get_value().copy())
 
     # --- contact -----------------------------------------------------------------
     def foot_forces(self, context) -> dict[int, np.ndarray]:
@@ -300,7 +300,7 @@ class ContactAdapter(LeafSystem):
         """The touchdown detector (hysteresis per foot), the stance switch past the
         minimum step length, and the fall check (the hybrid plant's fall margins)."""
         h = self.hybrid(context)
-        det = DetectorState(context.get_discrete_state(self._detector).get_value().copy())
+        det = DetectorState(context.get_discrete_state(self.detector_index).get_value().copy())
         if h.fell:
             return
         forces = self.foot_forces(context)
@@ -320,8 +320,8 @@ class ContactAdapter(LeafSystem):
         margins = fall_margins(self.model, q, self.plant_config, self.standing_hip_height)
         if margins.min() <= 0.0:
             h.fell, h.t_fall, h.fall_cause = 1.0, t, float(np.argmin(margins))
-        discrete_state.get_mutable_vector(self._hybrid).SetFromVector(h[:])
-        discrete_state.get_mutable_vector(self._detector).SetFromVector(det[:])
+        discrete_state.get_mutable_vector(self.hybrid_index).SetFromVector(h[:])
+        discrete_state.get_mutable_vector(self.detector_index).SetFromVector(det[:])
 
     # --- outputs -----------------------------------------------------------------
     def _actuation(self, context, output: BasicVector) -> None:
@@ -459,10 +459,10 @@ class ContactPlant(Diagram):
         h = HybridState(np.zeros(len(HybridState._fields)))
         h.domain = domain
         h.stance_x, h.stance_z = self.model.point_position(q, self.feet[domain])
-        adapter_context.SetDiscreteState(int(self.adapter._hybrid), h[:])
+        adapter_context.SetDiscreteState(int(self.adapter.hybrid_index), h[:])
         det = DetectorState(np.zeros(len(DetectorState._fields)))
         det.prosthesis_loaded, det.left_loaded = float(domain == PS), float(domain == PNS)
-        adapter_context.SetDiscreteState(int(self.adapter._detector), det[:])
+        adapter_context.SetDiscreteState(int(self.adapter.detector_index), det[:])
 
     def fall_message(self, context) -> str:
         h = self.hybrid(context)
