@@ -145,3 +145,84 @@ def test_load_cell_force_is_the_readings_joint_space_force_and_keeps_the_foot_at
         assert bad["count"][0] == 0.0
         np.testing.assert_array_equal(bad["F_hat"], 0.0)
         np.testing.assert_array_equal(bad["net_force"], 0.0)
+
+
+
+@pytest.fixture(scope="module")
+def mid_stance():
+    """The gait, a plant and a mid-stance state of an id-clf-qp-ff walk (as
+    test_reflected_inertia's ``setup``)."""
+    from drake_prosthesis.sim.diagram import build_diagram
+    from drake_prosthesis.sim.scenarios import load_scenario
+    from drake_prosthesis.sim.simulation import gait_initial_state
+
+    config = load_scenario("paper-sim", controller="id-clf-qp-ff")
+    config.human.rate_hz = 0.0
+    built = build_diagram(config)
+    simulator = Simulator(built.diagram)
+    root = simulator.get_mutable_context()
+    context = built.plant.GetMyMutableContextFromRoot(root)
+    built.plant.set_initial_state(context, *gait_initial_state(built.plant, built.gait))
+    simulator.AdvanceTo(0.17)
+    return built.gait, built.plant, *built.plant.qv(context)
+
+
+def test_lc_x_term_gives_the_closed_loops_acceleration_under_a_new_torque(mid_stance):
+    """-lc-x (``LoadCellForce`` with the human's tracking model): a reading of the true
+    F_f made under u_prev, turned into F_hat + F_per_u u_s, puts into eq. 4-5 of the light
+    prosthesis the q̈̄ the full model (eq. 1-3, the paper's feedback-linearizing human
+    reacting, on the gait) has under a new torque; F_per_u is D̄ A − B̄ − J̄_hᵀ L of the
+    reflected model, and the term at u_prev is the reading. The reading held (-lc) is not."""
+    from test_reflected_inertia import _closed_loop_subsystem_accel, reflected, subsystem_state
+
+    from conftest import load
+    from drake_prosthesis.control.human_controller import HumanControlConfig, HumanController
+    from drake_prosthesis.estimation.load_cell_force import (
+        LoadCellForce,
+        reflected_force_per_torque,
+    )
+    from drake_prosthesis.plant.constraints import stack
+    from drake_prosthesis.plant.dynamics import solve_constrained, solve_kkt
+    from drake_prosthesis.plant.hybrid_plant import PS
+    from drake_prosthesis.plant.subsystem import ProsthesisSubsystem
+
+    gait, plant, q0, v0 = mid_stance
+    s = subsystem_state(plant, q0, v0)
+    ri = reflected(gait, "tracking")
+    h = ri.human_map(s.q, s.v)                 # the full state on the gait at this q̄, q̄̇
+    human = HumanController(load("human_prosthesis", "sim"), plant.constraints_per_domain(),
+                            gait, HumanControlConfig(rate_hz=0.0))
+    u_prev, u_new = np.array([15.0]), np.array([55.0])
+    anchor = plant.model.point_position(h.q, plant.feet[PS])
+    F_true = solve_constrained(plant.model, plant.constraints(PS, anchor), h.q, h.v,
+                               plant.torque_vector(human.torque(h.q, h.v, u_prev, PS)[0],
+                                                   u_prev)).multiplier("F_f")
+    model = load("prosthesis", "sim")
+    system = LoadCellForce(model, ri)
+    context = system.CreateDefaultContext()
+    for port, value in (("x_bar", np.concatenate([s.q, s.v])), ("u_s", u_prev),
+                        ("Jh_T_lambda", np.zeros(model.nv)), ("domain", [float(PS)]),
+                        ("F_measured", F_true), ("samples", [1.0])):
+        system.GetInputPort(port).FixValue(context, np.asarray(value, float))
+    F_hat = system.GetOutputPort("F_hat").Eval(context)
+    per_u = system.GetOutputPort("F_per_u").Eval(context).reshape(model.nv, 1)
+    light = ProsthesisSubsystem(model)
+    JfT_F = light.interaction_jacobian(s.q, s.v).T @ F_true
+    np.testing.assert_allclose(F_hat + per_u @ u_prev, JfT_F, rtol=1e-9, atol=1e-7)
+    np.testing.assert_allclose(per_u, reflected_force_per_torque(
+        light, ProsthesisSubsystem(ri), s.q, s.v), rtol=1e-12, atol=1e-12)
+
+    def light_accel(term, per, u):
+        c = stack(model, light.stance_constraints(), s.q, s.v)
+        top = (model.B + per) @ u + term - model.bias(s.q, s.v)
+        return solve_kkt(model.mass_matrix(s.q), c.J, top, -c.Jdot_v)[0]
+
+    true_prev = _closed_loop_subsystem_accel(plant, human, h.q, h.v, u_prev[0])
+    true_new = _closed_loop_subsystem_accel(plant, human, h.q, h.v, u_new[0])
+    scale = np.max(np.abs(true_new))
+    np.testing.assert_allclose(light_accel(JfT_F, 0 * per_u, u_prev), true_prev, rtol=1e-6,
+                               atol=1e-6 * scale)                # the reading is the truth
+    np.testing.assert_allclose(light_accel(F_hat, per_u, u_new), true_new, rtol=1e-6,
+                               atol=1e-6 * scale)
+    held = light_accel(JfT_F, 0 * per_u, u_new)                  # -lc: the reading held
+    assert np.max(np.abs(held - true_new)) > 10 * scale

@@ -68,7 +68,8 @@ from drake_prosthesis.plant.hybrid_plant import PS
 from drake_prosthesis.plant.subsystem import ProsthesisSubsystem
 
 STANCE_LAWS = ("pd", "id-clf-qp", "id-clf-qp-ff", "id-clf-qp-fest", "id-clf-qp-fest-ri",
-               "id-clf-qp-mo", "id-clf-qp-mo-ri", "id-clf-qp-lc", "id-clf-qp-ffx", "impedance")
+               "id-clf-qp-mo", "id-clf-qp-mo-ri", "id-clf-qp-lc", "id-clf-qp-ffx", "impedance",
+               "id-clf-qp-lc-x")
 #: Stance laws that are also the swing law (one FSM over the whole stride: the clinic's).
 WHOLE_STRIDE_LAWS = ("impedance",)
 #: Laws whose stance QP model carries the human's reflected inertia (beyond the paper).
@@ -77,7 +78,11 @@ REFLECTED_LAWS = ("id-clf-qp-fest-ri", "id-clf-qp-mo-ri")
 #: the generalized-momentum observer and the socket load cell; the Prosthesis wires it).
 FORCE_ESTIMATORS = {"id-clf-qp-fest": "eq12", "id-clf-qp-fest-ri": "eq12",
                     "id-clf-qp-mo": "momentum-observer", "id-clf-qp-mo-ri": "momentum-observer",
-                    "id-clf-qp-lc": "load-cell"}
+                    "id-clf-qp-lc": "load-cell", "id-clf-qp-lc-x": "load-cell"}
+#: Force-source laws whose source also gives the term's answer to u_s (``F_per_u``:
+#: the load cell's reading made consistent with the QP's torque through the human's
+#: reflected inertia, ``estimation.load_cell_force``; beyond the paper).
+AFFINE_SOURCE_LAWS = ("id-clf-qp-lc-x",)
 #: Laws that report the physical socket force from their source's ``net_force``.
 NET_FORCE_LAWS = (*REFLECTED_LAWS, "id-clf-qp-mo", "id-clf-qp-lc")
 SWING_LAWS = ("feedback-linearization", "pd", "clf-qp", "impedance")
@@ -96,7 +101,8 @@ STANCE_FORCE = {"pd": "none", "id-clf-qp": "none", "id-clf-qp-ff": "oracle",
 #: The interaction term each QP stance law puts into eq. 4 ("exact-affine": J̄_fᵀ(F⁰ +
 #: G u_s), the exact F_f as a function of the QP's own torque, the oracle's ``F_f_affine``).
 STANCE_TERM = {"id-clf-qp": "none", "id-clf-qp-ff": "exact",
-               **{law: "estimate" for law in FORCE_ESTIMATORS}, "id-clf-qp-ffx": "exact-affine"}
+               **{law: "estimate" for law in FORCE_ESTIMATORS}, "id-clf-qp-ffx": "exact-affine",
+               **{law: "estimate-affine" for law in AFFINE_SOURCE_LAWS}}
 #: OSQP settings of the -fest-ri QP, whose model carries the human (``QPWeights``).
 REFLECTED_QP = {"scale_dynamics": True, "adaptive_rho_interval": 50, "admm_rho": 1e-3}
 #: The force of each ``swing_force`` setting of the swing feedback linearization.
@@ -297,7 +303,7 @@ class ProsthesisController(LeafSystem):
         weights = QPWeights(config.qp_sigma, config.qp_rho, config.qp_max_iter,
                             config.qp_warm_start, fallback_solver=config.qp_fallback_solver,
                             backend=config.qp_backend)
-        if config.stance in REFLECTED_LAWS:
+        if config.stance in (*REFLECTED_LAWS, *AFFINE_SOURCE_LAWS):  # rows ~ the human's
             weights = dc.replace(weights, **REFLECTED_QP)
         self.qp = IDCLFQP(stance_subsystem or subsystem, self.clf, self.u_max, weights)
         # Beyond the paper: the ID-CLF-QP in swing, on the prosthesis's own model.
@@ -320,6 +326,8 @@ class ProsthesisController(LeafSystem):
         self.F_f_affine_port = (
             self.DeclareVectorInputPort("F_f_affine", AffineForce.size(nu))
             if STANCE_TERM.get(config.stance) == "exact-affine" else None)
+        self.F_per_u_port = (self.DeclareVectorInputPort("F_per_u", nv * nu)
+                             if STANCE_TERM.get(config.stance) == "estimate-affine" else None)
         self.base_acceleration_port = (
             self.DeclareVectorInputPort("base_acceleration", 3)
             if config.swing_force == "imu" and config.swing in MODEL_SWING_LAWS else None)
@@ -488,7 +496,7 @@ class ProsthesisController(LeafSystem):
             self._pd_stance(q, v, d)  # the gait's output error: a diagnostic only
             return self._command(self._impedance(q, v, d))
         which = STANCE_TERM[law]
-        no_estimate = which == "estimate" and (first_tick or self._no_estimate(context))
+        no_estimate = which.startswith("estimate") and (first_tick or self._no_estimate(context))
         kind = self._stance_prior()
         if no_estimate and (kind == "pd" or (kind == "last-stance" and prior is None)):
             # The estimator's history ends at the impact: nothing to estimate from yet.
@@ -498,6 +506,9 @@ class ProsthesisController(LeafSystem):
         force_per_u = None
         if which == "exact-affine":
             force, force_per_u = self._affine_force(context, q, v)
+        elif which == "estimate-affine" and not no_estimate:   # -lc-x: F_hat + Ĝ u_s
+            force = self.F_hat_port.Eval(context)
+            force_per_u = self.F_per_u_port.Eval(context).reshape(self.nv, self.nu)
         elif not no_estimate:
             force = self._force(context, q, v, which)
         else:

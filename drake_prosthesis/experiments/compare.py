@@ -41,8 +41,9 @@ from drake_prosthesis.sim.scenarios import ScenarioConfig, load_scenario
 from drake_prosthesis.sim.simulation import SimulationResult, simulate
 
 #: Beyond the paper: the other force sources (issue 16), the generalized-momentum
-#: observer (light and reflected model) and the socket load cell.
-FORCE_SOURCE_VARIANTS = ("id-clf-qp-mo", "id-clf-qp-mo-ri", "id-clf-qp-lc")
+#: observer (light and reflected model) and the socket load cell (as read, and made
+#: consistent with the QP's torque through the human's reflected inertia: -lc-x).
+FORCE_SOURCE_VARIANTS = ("id-clf-qp-mo", "id-clf-qp-mo-ri", "id-clf-qp-lc", "id-clf-qp-lc-x")
 #: Beyond the paper: the clinic's finite-state impedance controller (issue 16), the
 #: baseline every model-based result stands beside.
 CLINICAL_VARIANTS = ("impedance",)

@@ -68,6 +68,8 @@ def cases() -> list[Case]:
                   {"momentum_observer": {"cutoff_hz": f}}) for f in OBSERVER_HZ]
     rows += [Case("load cell", level, "id-clf-qp-lc", {"load_cell": fields})
              for level, fields in LOAD_CELL_LEVELS.items()]
+    rows += [Case("load cell + Ĝ", level, "id-clf-qp-lc-x", {"load_cell": fields})
+             for level, fields in LOAD_CELL_LEVELS.items()]
     return rows
 
 

@@ -48,9 +48,11 @@ class LoadCellConfig:
     #: Bias random walk: standard deviation after one second (N/√s, Nm/√s).
     bias_walk_force_n: float = 0.2
     bias_walk_moment_nm: float = 0.01
-    #: Saturation: |F_x|, |F_z| ≤ range_force_n, |M_y| ≤ range_moment_nm.
-    range_force_n: float = 2500.0
-    range_moment_nm: float = 150.0
+    #: Saturation: |F_x|, |F_z| ≤ range_force_n, |M_y| ≤ range_moment_nm. Rated above
+    #: the walk's socket wrench (paper-hardware, -fest-ri, 4 steps: |F_z| up to 2753 N,
+    #: |M_y| up to 221 Nm in stance): a ±2.5 kN / ±150 Nm cell clips every stance.
+    range_force_n: float = 4000.0
+    range_moment_nm: float = 300.0
     #: Seed of the draws; sample k's depend only on (seed, k).
     seed: int = 0
 
@@ -101,6 +103,14 @@ class LoadCell(LeafSystem):
         self.DeclareVectorOutputPort("samples", 1, lambda c, o: o.SetFromVector(
             [c.get_discrete_state(self._state).get_value()[9] + 1]),
             prerequisites_of_calc={self.xd_ticket()})
+
+    def step_deficit(self, period_s: float) -> float:
+        """β: the fraction of a step in F_f at a controller tick (every ``period_s``, on
+        the cell's sample grid) that the reading the next tick reads still lacks. The
+        sample at the tick's own instant sees the old force and the tick reads the one
+        before its instant: n = f_s T − 1 samples of the new force, β = (1 − a)^n."""
+        n = max(int(round(period_s * self.config.rate_hz)) - 1, 0)
+        return (1.0 - self._alpha) ** n
 
     def draws(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         """Sample ``k``'s white noise and bias increment (standard deviations applied)."""

@@ -40,6 +40,7 @@ from pathlib import Path
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
 from drake_prosthesis.control.prosthesis_controller import (
+    AFFINE_SOURCE_LAWS,
     FORCE_ESTIMATORS,
     REFLECTED_LAWS,
     ProsthesisController,
@@ -127,8 +128,14 @@ class Prosthesis(Diagram):
         if self.source == "momentum-observer":
             return MomentumObserver(model, period, self.config.momentum_observer.cutoff_hz,
                                     socket, settle_samples=settle)
-        if self.source == "load-cell":
-            return LoadCellForce(self._sub())
+        if self.source == "load-cell":   # -lc-x: with the human's model (its Ĝ)
+            human = (ReflectedHumanModel(self.sub_urdf, PlanarModel(self.human_urdf),
+                                         gait.domain("ps"), self.config.reflected_inertia)
+                     if self.config.stance in AFFINE_SOURCE_LAWS else None)
+            if human is None:
+                return LoadCellForce(self._sub())
+            return LoadCellForce(self._sub(), human, period,
+                                 LoadCell(self.config.load_cell).step_deficit(period))
         return ForceEstimator(model, period, self.config.estimator_n, socket,
                               settle_samples=settle)
 
@@ -196,7 +203,8 @@ class Prosthesis(Diagram):
             connect(source, controller.GetInputPort(name))
         connect(sensors.GetOutputPort("swing_phase"), controller.GetInputPort("swing_phase"))
         connect(estimator.GetOutputPort("F_hat"), controller.GetInputPort("F_hat"))
-        for source, sink in (("net_force", "net_force"), ("count", "estimate_count")):
+        for source, sink in (("net_force", "net_force"), ("count", "estimate_count"),
+                             ("F_per_u", "F_per_u")):
             if controller.HasInputPort(sink):
                 connect(estimator.GetOutputPort(source), controller.GetInputPort(sink))
         connect(controller.GetOutputPort("u_s"), estimator.GetInputPort("u_s"))

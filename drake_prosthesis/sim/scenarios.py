@@ -157,7 +157,7 @@ SCENARIOS = {"passive": _passive, "paper-sim": _paper_sim, "paper-hardware": _pa
 CONTROLLERS = {"passive": ("zero-torque",), "paper-sim": STANCE_LAWS,
                "paper-hardware": ("pd", "id-clf-qp", "id-clf-qp-fest", "id-clf-qp-fest-ri",
                                   "id-clf-qp-mo", "id-clf-qp-mo-ri", "id-clf-qp-lc",
-                                  "impedance")}
+                                  "id-clf-qp-lc-x", "impedance")}
 
 
 def scenario_names() -> list[str]:

@@ -23,10 +23,12 @@ LABELS = {"pd": "PD", "id-clf-qp": "ID-CLF-QP", "id-clf-qp-ff": "ID-CLF-QP+$F_f$
           "id-clf-qp-fest-ri": r"ID-CLF-QP+$\mathcal{F}^{est}$ (reflected inertia)",
           "id-clf-qp-mo": "ID-CLF-QP+momentum observer",
           "id-clf-qp-mo-ri": "ID-CLF-QP+momentum observer (reflected inertia)",
-          "id-clf-qp-lc": "ID-CLF-QP+load cell", "impedance": "impedance FSM (clinical)"}
+          "id-clf-qp-lc": "ID-CLF-QP+load cell",
+          "id-clf-qp-lc-x": "ID-CLF-QP+load cell ($F_f(u_s)$, reflected inertia)",
+          "impedance": "impedance FSM (clinical)"}
 #: The runs whose force Fig. 4b draws: every law with a force source of its own.
 FORCE_SOURCE_LAWS = ("id-clf-qp-fest", "id-clf-qp-fest-ri", "id-clf-qp-mo", "id-clf-qp-mo-ri",
-                     "id-clf-qp-lc")
+                     "id-clf-qp-lc", "id-clf-qp-lc-x")
 COMPONENTS = ("$x_B$", "$z_B$", r"$\theta_B$", r"$\theta_{pk}$")
 
 
