@@ -72,6 +72,20 @@ def test_bandwidth_is_a_first_order_low_pass():
     assert np.allclose(fraction, expected, atol=1e-9)
 
 
+def test_step_deficit_is_what_the_next_ticks_reading_lacks_of_a_step():
+    """A step in F_f at a 200 Hz tick: the sample at the tick's instant still sees the old
+    force, the next tick reads the sample before its instant (9 of 10 samples of the new
+    force), which lacks ``step_deficit`` of the step (-lc-x adds it back)."""
+    config = LoadCellConfig(**QUIET)
+    T = 1.0 / 200.0
+    F_after = F_TRUE + np.array([100.0, -300.0, 40.0])
+    m = _samples(config, 31, step_at=11, F_after=F_after)  # the tick at sample 10
+    lacks = (F_after - m[19]) / (F_after - F_TRUE)             # read by the tick at 20
+    beta = LoadCell(config).step_deficit(T)
+    np.testing.assert_allclose(lacks, beta, rtol=1e-9)
+    assert 1e-3 < beta < 1e-2                  # (1 − a)^9 for 200 Hz behind 2 kHz samples
+
+
 def test_saturates_at_its_range():
     config = LoadCellConfig(**QUIET, range_force_n=500.0, range_moment_nm=20.0)
     m = _samples(config, 5)

@@ -6,7 +6,9 @@ model-independent ``pd`` baseline or one of the ID-CLF-QP variants of eq.
 ``id-clf-qp-fest-ri``: +F_est on a subsystem model with the human's inertia
 reflected at the socket, ``control.reflected_inertia``; ``id-clf-qp-ffx``:
 +F_f with the exact F_f consistent with the QP's own torque, F_f(u_s) =
-F⁰ + G u_s from the oracle, simulation-only) — and in swing
+F⁰ + G u_s from the oracle, simulation-only; ``id-clf-qp-lc-x``: the socket load
+cell's reading made affine in the QP's torque the same way, its Ĝ from the
+human's reflected inertia, ``estimation.load_cell_force``) — and in swing
 (pns) the swing law (feedback linearization of the knee, or PD). Beyond the
 paper, ``impedance`` is the clinic's finite-state impedance controller as
 both laws (``control.impedance``; its phase is part of the tick memory). Its

@@ -30,7 +30,8 @@ The force source behind the controller's ``F_hat`` is the stance law's
 (``FORCE_ESTIMATORS``; beyond the paper): eq. 10-12, the generalized-momentum
 observer (``-mo``), or a socket load cell (``-lc``: the ``load_cell`` sensor
 reading the true F_f at the ``socket_wrench`` input, its reading turned into
-eq. 4's term by ``LoadCellForce``). Each is the ``force_estimator`` system.
+eq. 4's term by ``LoadCellForce``; for ``-lc-x`` also its answer to the torque,
+``F_per_u``, from the human's reflected inertia). Each is the ``force_estimator`` system.
 """
 
 from __future__ import annotations
