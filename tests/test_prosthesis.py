@@ -64,6 +64,26 @@ def test_the_f_f_source_follows_the_laws_declared_need(scenario, law, oracle):
     assert _ports(built.prosthesis, "out")[0] == "u_s"
 
 
+def test_lc_x_reads_the_cell_and_its_torque_answer_never_the_oracle():
+    """-lc-x: the prosthesis touches the plant's state, domain and the socket wrench (its
+    load cell) only; the controller's F_per_u comes from its force source (the cell's
+    reading made affine in u_s by the human's reflected inertia), with the cell's step
+    deficit; -lc has no F_per_u."""
+    from drake_prosthesis.estimation.load_cell_force import LoadCellForce
+
+    built = dp.build_diagram(dp.load_scenario("paper-hardware", controller="id-clf-qp-lc-x"),
+                             detail="loop")
+    assert built.controller.force_source == "estimator"
+    assert _ports(built.prosthesis, "in") == ["x", "domain", "socket_wrench"]
+    assert "F_per_u" in _ports(built.controller, "in")
+    source = built.prosthesis.GetSubsystemByName("force_estimator")
+    assert isinstance(source, LoadCellForce) and source.reflected is not None
+    assert 1e-3 < source.step_deficit < 1e-2
+    plain = dp.build_diagram(dp.load_scenario("paper-hardware", controller="id-clf-qp-lc"),
+                             detail="loop")
+    assert "F_per_u" not in _ports(plain.controller, "in")
+
+
 def test_force_source_is_the_most_any_law_needs():
     config = dp.ProsthesisConfig(stance="id-clf-qp-fest", swing="pd", swing_force="exact")
     assert force_source(config) == "estimator"   # a PD swing reads no force

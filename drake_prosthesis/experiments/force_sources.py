@@ -9,7 +9,9 @@ each force source drives its stance law:
 * eq. 10-12 (``id-clf-qp-fest-ri``, the scenario's default) for N = 1, 5, 10, 20;
 * the generalized-momentum observer (``id-clf-qp-mo-ri``, the same reflected
   model) for f_c = 5, 10, 20, 40 Hz;
-* the socket load cell (``id-clf-qp-lc``) at three noise levels (``LOAD_CELL_LEVELS``).
+* the socket load cell (``id-clf-qp-lc``) at three noise levels (``LOAD_CELL_LEVELS``);
+* the same cell with its reading made consistent with the QP's torque through the
+  human's reflected inertia (``id-clf-qp-lc-x``) at the same levels.
 
 Per run: the force NRMSE of the physical joint-space force the source
 reports (J̄_hᵀλ_h + J̄_fᵀF_f on the prosthesis, Fig. 4b) against the true one,
