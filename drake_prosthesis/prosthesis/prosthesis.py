@@ -30,7 +30,8 @@ The force source behind the controller's ``F_hat`` is the stance law's
 (``FORCE_ESTIMATORS``; beyond the paper): eq. 10-12, the generalized-momentum
 observer (``-mo``), or a socket load cell (``-lc``: the ``load_cell`` sensor
 reading the true F_f at the ``socket_wrench`` input, its reading turned into
-eq. 4's term by ``LoadCellForce``). Each is the ``force_estimator`` system.
+eq. 4's term by ``LoadCellForce``; for ``-lc-x`` also its answer to the torque,
+``F_per_u``, from the human's reflected inertia). Each is the ``force_estimator`` system.
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ from pathlib import Path
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
 from drake_prosthesis.control.prosthesis_controller import (
+    AFFINE_SOURCE_LAWS,
     FORCE_ESTIMATORS,
     REFLECTED_LAWS,
     ProsthesisController,
@@ -127,8 +129,14 @@ class Prosthesis(Diagram):
         if self.source == "momentum-observer":
             return MomentumObserver(model, period, self.config.momentum_observer.cutoff_hz,
                                     socket, settle_samples=settle)
-        if self.source == "load-cell":
-            return LoadCellForce(self._sub())
+        if self.source == "load-cell":   # -lc-x: with the human's model (its Ĝ)
+            human = (ReflectedHumanModel(self.sub_urdf, PlanarModel(self.human_urdf),
+                                         gait.domain("ps"), self.config.reflected_inertia)
+                     if self.config.stance in AFFINE_SOURCE_LAWS else None)
+            if human is None:
+                return LoadCellForce(self._sub())
+            return LoadCellForce(self._sub(), human, period,
+                                 LoadCell(self.config.load_cell).step_deficit(period))
         return ForceEstimator(model, period, self.config.estimator_n, socket,
                               settle_samples=settle)
 
@@ -196,7 +204,8 @@ class Prosthesis(Diagram):
             connect(source, controller.GetInputPort(name))
         connect(sensors.GetOutputPort("swing_phase"), controller.GetInputPort("swing_phase"))
         connect(estimator.GetOutputPort("F_hat"), controller.GetInputPort("F_hat"))
-        for source, sink in (("net_force", "net_force"), ("count", "estimate_count")):
+        for source, sink in (("net_force", "net_force"), ("count", "estimate_count"),
+                             ("F_per_u", "F_per_u")):
             if controller.HasInputPort(sink):
                 connect(estimator.GetOutputPort(source), controller.GetInputPort(sink))
         connect(controller.GetOutputPort("u_s"), estimator.GetInputPort("u_s"))
