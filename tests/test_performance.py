@@ -66,6 +66,68 @@ def test_drake_stance_pinned_path_equals_the_eq3_reference(request, config, doma
             assert np.abs(reference[1]).max() > 1.0   # F_f is not trivially zero
 
 
+@pytest.mark.parametrize("which", ["plant's model", "own model", "model-error model"])
+def test_human_law_on_the_stance_pinned_path_equals_the_kkt_reference(full_sim, which):
+    """The human's feedback-linearizing law with eq. 1-2 from Drake's stance-pinned chain
+    (``dynamics="drake"``) gives the u_r, and the affine law u_r = K u_s + k the oracle
+    reads, of the law on the KKT system assembled in Python (``"reference"``), to 1e-8, on
+    random states of both domains: on the manifold and off it (a random q̇ with the foot
+    sliding: the chain's answer is exact whenever the interface is at rest, since the
+    base's translation enters neither D, H nor J̇_h q̇). The law's model is the plant's own
+    ``PlanarModel``, a model of its own, or a model-error plant's (human 1.2×, prosthesis
+    0.8× in mass: the human knows the true body)."""
+    from drake_prosthesis.control.human_controller import HumanControlConfig, HumanController
+    from drake_prosthesis.gait.gait_file import load_gait
+    from drake_prosthesis.models.generation import model_path
+    from drake_prosthesis.models.model_error import ModelError, true_plant_params
+    from drake_prosthesis.models.params import ModelParams
+    from drake_prosthesis.plant.planar_model import PlanarModel
+
+    if which == "model-error model":
+        error = ModelError(prosthesis_mass_scale=0.8, human_mass_scale=1.2)
+        plant_model = PlanarModel(model_path(true_plant_params(ModelParams(), error),
+                                             "human_prosthesis", "sim"))
+    else:
+        plant_model = full_sim
+    plant = HumanProsthesisPlant(plant_model)
+    gait, config = load_gait(), HumanControlConfig(rate_hz=0.0)
+
+    def law(dynamics):
+        model = plant_model if which == "plant's model" else PlanarModel(plant_model.urdf)
+        return HumanController(model, plant.constraints_per_domain(), gait, config, dynamics)
+
+    fast, reference = law("drake"), law("reference")
+    assert set(fast._pinned) == {PS, PNS} and not reference._pinned
+    rng = np.random.default_rng(7)
+    for domain in (PS, PNS):
+        for seed in range(6):
+            q, v, _, _ = _on_manifold(plant_model, plant, domain, seed)
+            if seed % 2:      # off the manifold: the stance foot sliding
+                v = random_state(plant_model, seed)[1]
+            u_s = rng.normal(scale=30, size=len(fast._s))
+            a, b = fast.torque(q, v, u_s, domain)[0], reference.torque(q, v, u_s, domain)[0]
+            assert np.abs(a - b).max() <= 1e-8 * max(1.0, np.abs(b).max())
+            assert np.abs(b).max() > 1.0
+            for x, y in zip(fast.torque_response(q, v, domain),
+                            reference.torque_response(q, v, domain), strict=True):
+                assert np.abs(x - y).max() <= 1e-8 * max(1.0, np.abs(y).max())
+            # q̈ = A u + a itself, every row (the law's outputs do not read the base's
+            # translation rows: J_y's columns there are zero)
+            for x, y in zip(fast.affine_response(q, v, domain),
+                            reference.affine_response(q, v, domain), strict=True):
+                assert np.abs(x - y).max() <= 1e-8 * max(1.0, np.abs(y).max())
+
+
+def test_unknown_human_dynamics_is_a_user_error(full_sim):
+    from drake_prosthesis.control.human_controller import HumanControlConfig, HumanController
+    from drake_prosthesis.gait.gait_file import load_gait
+
+    plant = HumanProsthesisPlant(full_sim)
+    with pytest.raises(UserError, match="dynamics must be one of drake, reference"):
+        HumanController(full_sim, plant.constraints_per_domain(), load_gait(),
+                        HumanControlConfig(), "fast")
+
+
 def test_unknown_plant_dynamics_is_a_user_error():
     with pytest.raises(UserError, match="dynamics must be one of drake, reference"):
         PlantConfig(dynamics="fast").validate("plant.")

@@ -11,6 +11,12 @@ prosthesis torque u_s the human feels. ν = −K_p y − K_d ẏ. The human
 controller reads the full state: it stands for the human, whom the
 prosthesis knows nothing about.
 
+How it solves eq. 1-2 for q̈ = A u + a follows the plant's ``dynamics``: ``drake``
+(the default) from Drake's C++ on the domain's stance-pinned chain of the human's own
+model (``StancePinnedDynamics.affine_response``: its mass matrix, bias and the hip's
+Jacobian), ``reference`` from the KKT system assembled in Python
+(``dynamics.affine_in_torque``); the same u_r (a test checks 1e-8).
+
 Its timing is a modelled choice (``HumanControlConfig``): continuous
 (``rate_hz`` 0, the paper's simulation, where the law acts continuously)
 or held at ``rate_hz``, and optionally with a neuromuscular delay
@@ -30,12 +36,36 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from drake_prosthesis.common.errors import UserError
+from drake_prosthesis.common.linalg import solve
 from drake_prosthesis.gait.gait_file import Gait
 from drake_prosthesis.gait.outputs import OutputTerms, output_terms
-from drake_prosthesis.models.names import DOMAINS
-from drake_prosthesis.plant.constraints import HolonomicConstraint
+from drake_prosthesis.models.names import DOMAINS, INTERFACE_JOINTS
+from drake_prosthesis.plant.constraints import (
+    HolonomicConstraint,
+    InterfaceConstraint,
+    PointContact,
+)
 from drake_prosthesis.plant.dynamics import affine_in_torque
 from drake_prosthesis.plant.planar_model import PlanarModel
+from drake_prosthesis.plant.stance_pinned import StancePinnedDynamics
+
+#: How the law solves eq. 1-2 (the plant's ``PlantConfig.dynamics`` choices).
+HUMAN_DYNAMICS = ("drake", "reference")
+
+
+def stance_pinned_per_domain(model: PlanarModel,
+                             constraints: Mapping[int, list[HolonomicConstraint]]
+                             ) -> dict[int, StancePinnedDynamics]:
+    """The stance-pinned chain of ``model`` for each domain whose constraints are the
+    plant's (the rigid interface, then a stance sole pinned in x and z); a domain with
+    other constraints has none (its law keeps the KKT path)."""
+    pinned = {}
+    for domain, cs in constraints.items():
+        if (len(cs) == 2 and isinstance(cs[0], InterfaceConstraint)
+                and tuple(cs[0].joints) == INTERFACE_JOINTS
+                and isinstance(cs[1], PointContact) and cs[1].axes == "xz"):
+            pinned[domain] = StancePinnedDynamics(model, cs[1].frame)
+    return pinned
 
 
 @dc.dataclass
@@ -84,14 +114,20 @@ class HumanController(LeafSystem):
 
     ``model`` is this system's own full-order model (not the plant's);
     ``constraints`` the plant's holonomic constraints per domain
-    (``HumanProsthesisPlant.constraints_per_domain``).
+    (``HumanProsthesisPlant.constraints_per_domain``); ``dynamics`` how eq. 1-2 are
+    solved (``HUMAN_DYNAMICS``, as the plant's ``PlantConfig.dynamics``).
     """
 
     def __init__(self, model: PlanarModel,
                  constraints: Mapping[int, list[HolonomicConstraint]], gait: Gait,
-                 config: HumanControlConfig):
+                 config: HumanControlConfig, dynamics: str = "drake"):
         super().__init__()
+        if dynamics not in HUMAN_DYNAMICS:
+            raise UserError(f"human controller dynamics must be one of "
+                            f"{', '.join(HUMAN_DYNAMICS)}, not '{dynamics}'")
         self.model, self.constraints, self.config = model, dict(constraints), config
+        self._pinned = (stance_pinned_per_domain(model, self.constraints)
+                        if dynamics == "drake" else {})
         self.gaits = {i: gait.domain(name).human_part() for i, name in enumerate(DOMAINS)}
         self._r, self._s = model.actuator_split()
         self.x_port = self.DeclareVectorInputPort("x", self.model.nq + self.model.nv)
@@ -126,23 +162,33 @@ class HumanController(LeafSystem):
                ) -> tuple[np.ndarray, np.ndarray]:
         """u_r and the output errors y of the human's outputs."""
         out = output_terms(self.model, q, v, self.gaits[domain])
-        r = affine_in_torque(self.model, self.constraints[domain], q, v)
-        qdd_per_u_r = r.A[:, self._r]
-        qdd_drift = r.A[:, self._s] @ u_s + r.a
+        A_u, a = self.affine_response(q, v, domain)
+        qdd_drift = A_u[:, self._s] @ u_s + a
         nu = self.output_acceleration(out)
-        A = out.J @ qdd_per_u_r
-        return np.linalg.solve(A, nu - out.J @ qdd_drift - out.Jdot_v), out.y
+        A = out.J @ A_u[:, self._r]
+        return solve(A, nu - out.J @ qdd_drift - out.Jdot_v), out.y
+
+    def affine_response(self, q: np.ndarray, v: np.ndarray, domain: int
+                        ) -> tuple[np.ndarray, np.ndarray]:
+        """(A, a) with q̈ = A u + a under the domain's constraints (eq. 1-2), from the
+        stance-pinned chain or the KKT reference; once per state (read-only)."""
+        pinned = self._pinned.get(domain)
+        if pinned is None:
+            r = affine_in_torque(self.model, self.constraints[domain], q, v)
+            return r.A, r.a
+        return self.model.memoized(("pinned affine_in_torque", domain),
+                                   lambda: pinned.affine_response(q, v), q, v)
 
     def torque_response(self, q: np.ndarray, v: np.ndarray, domain: int
                         ) -> tuple[np.ndarray, np.ndarray]:
         """(K, k) with u_r = K u_s + k: the law of ``torque`` as the affine function
         of the prosthesis torque it is (the same solve, for every u_s at once)."""
         out = output_terms(self.model, q, v, self.gaits[domain])
-        r = affine_in_torque(self.model, self.constraints[domain], q, v)
-        A = out.J @ r.A[:, self._r]
-        rhs = np.column_stack([-out.J @ r.A[:, self._s],
-                               self.output_acceleration(out) - out.J @ r.a - out.Jdot_v])
-        solved = np.linalg.solve(A, rhs)
+        A_u, a = self.affine_response(q, v, domain)
+        A = out.J @ A_u[:, self._r]
+        rhs = np.column_stack([-out.J @ A_u[:, self._s],
+                               self.output_acceleration(out) - out.J @ a - out.Jdot_v])
+        solved = solve(A, rhs)
         return solved[:, :-1], solved[:, -1]
 
     def output_acceleration(self, out: OutputTerms) -> np.ndarray:

@@ -30,6 +30,7 @@ from collections.abc import Mapping
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from drake_prosthesis.common.linalg import solve
 from drake_prosthesis.control.human_controller import HumanController
 from drake_prosthesis.control.res_clf import RESCLF
 from drake_prosthesis.gait.gait_file import Gait
@@ -100,7 +101,7 @@ class InteractionForceOracle(LeafSystem):
         nu[prosthesis] = self.clf.nu_pd(out.y[prosthesis], out.y_dot[prosthesis])
         human_out = dc.replace(out, y=out.y[human], y_dot=out.y_dot[human])
         nu[human] = self.human.output_acceleration(human_out)
-        u = np.linalg.solve(out.J @ r.A, nu - out.J @ r.a - out.Jdot_v)
+        u = solve(out.J @ r.A, nu - out.J @ r.a - out.Jdot_v)
         lam = r.L @ u + r.l
         return u, lam[r.constraints.rows["F_f"]]
 

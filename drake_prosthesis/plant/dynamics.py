@@ -16,6 +16,7 @@ import dataclasses as dc
 
 import numpy as np
 
+from drake_prosthesis.common.linalg import solve
 from drake_prosthesis.plant.constraints import HolonomicConstraint, StackedConstraints, stack
 from drake_prosthesis.plant.planar_model import PlanarModel
 
@@ -56,7 +57,7 @@ def solve_kkt(D: np.ndarray, J: np.ndarray, top: np.ndarray, bottom: np.ndarray
     kkt[:n, :n] = D
     kkt[:n, n:] = -J.T
     kkt[n:, :n] = J
-    sol = np.linalg.solve(kkt, np.concatenate([top, bottom]))
+    sol = solve(kkt, np.concatenate([top, bottom]))
     return sol[:n], sol[n:]
 
 

@@ -42,10 +42,13 @@ from pydrake.multibody.tree import (
     WeldJoint,
 )
 
+from drake_prosthesis.common.linalg import solve
 from drake_prosthesis.models.names import BASE_JOINTS, INTERFACE_JOINTS, SOCKET_FRAME, XZ
 from drake_prosthesis.plant.planar_model import PlanarModel
 
 PIN = "stance_pin"
+#: A frame's origin (a constant offset for Drake's point queries).
+_ORIGIN = np.zeros(3)
 #: The force-reading sliders under the pin (``reroot(..., sliders=True)``).
 SLIDERS = ("ground_x", "ground_z")
 #: The body whose origin is the floating base's (x, z): the hip.
@@ -171,6 +174,8 @@ class StancePinnedDynamics:
             self.context, AbstractValue.Make([self._base_force(np.zeros(model.nv))]))
         self._pushed = False   # an external force is set in the context
         self._vdot_port = self.plant.get_generalized_acceleration_output_port()
+        self._B = self.plant.MakeActuationMatrix()
+        self._affine_context = self.plant.CreateDefaultContext()
 
     def _map(self, model: PlanarModel, stance_sole: str) -> None:
         """P, p₀ (q_p = P q + p₀) and S (q̈ = S q̈_p + base rows), constant matrices."""
@@ -252,6 +257,34 @@ class StancePinnedDynamics:
             a_base = a_base - 2.0 * baumgarte_rate * e_v - baumgarte_rate ** 2 * e_p
         vdot[self._base_xz] = a_base
         return PinnedSolution(vdot, q_p, v_p, u, external)
+
+    def affine_response(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(A, a) with the full model's q̈ = A u + a under the domain's constraints (eq. 1-2,
+        no Baumgarte terms, no external force): what ``dynamics.affine_in_torque`` gives
+        from the KKT system, here from the chain's own C++ terms,
+
+            M_p q̈_p + C_p = B_p u,   q̈ = S q̈_p + (rows base_x, base_z) (J_hip q̈_p + J̇_hip q̇_p),
+
+        one n_p × n_p solve for every column of u and the drift at once (no F_f, λ_g).
+        The chain's actuators are the full model's, in its order (``reroot``).
+        """
+        ctx, W = self._affine_context, self.plant.world_frame()
+        self.plant.SetPositions(ctx, self.P @ q + self.p0)
+        self.plant.SetVelocities(ctx, self.P @ v)
+        M = self.plant.CalcMassMatrix(ctx)
+        C = self.plant.CalcBiasTerm(ctx) - self.plant.CalcGravityGeneralizedForces(ctx)
+        frame = self._torso.body_frame()
+        J_hip = self.plant.CalcJacobianTranslationalVelocity(
+            ctx, JacobianWrtVariable.kV, frame, _ORIGIN, W, W)[::2]
+        Jdot_v_hip = self.plant.CalcBiasTranslationalAcceleration(
+            ctx, JacobianWrtVariable.kV, frame, _ORIGIN, W, W)[::2, 0]
+        rhs = np.empty((M.shape[0], self._B.shape[1] + 1))
+        rhs[:, :-1], rhs[:, -1] = self._B, -C
+        vdot_p = solve(M, rhs)
+        out = self.S @ vdot_p
+        out[self._base_xz] = J_hip @ vdot_p
+        out[self._base_xz, -1] += Jdot_v_hip
+        return out[:, :-1], out[:, -1]
 
     def multipliers(self, sol: PinnedSolution) -> tuple[np.ndarray, np.ndarray]:
         """(F_f, λ_g) of eq. 3 at ``sol``'s state: the socket weld's reaction (the wrench

@@ -78,7 +78,8 @@ class Prosthesis(Diagram):
 
     ``full_urdf``/``sub_urdf``: the full model the sensors read the plant's
     state with, and the prosthesis model (eq. 4-5) of which every part gets a
-    ``PlanarModel`` of its own. ``controller_factory`` (default
+    ``PlanarModel`` of its own, but for the models the controller and the force
+    estimator share (``_stance_model``, ``_controller_model``). ``controller_factory`` (default
     ``ProsthesisController``): see ``prosthesis.protocol``. ``human_urdf``
     (default ``full_urdf``): the nominal full model -fest-ri's reflected
     inertia is computed from.
@@ -95,6 +96,8 @@ class Prosthesis(Diagram):
         self.human_urdf = human_urdf or full_urdf
         self.reflected = config.stance in REFLECTED_LAWS
         self.source = FORCE_ESTIMATORS.get(config.stance, "eq12")
+        self._stance: PlanarModel | None = None
+        self._controller_sub: PlanarModel | None = None
         builder = DiagramBuilder()
         self.sensors = builder.AddNamedSystem("sensors", self._sensors(gait, params))
         self.imu = self.imu_filter = None
@@ -121,7 +124,7 @@ class Prosthesis(Diagram):
         Encoder velocities are position differences: the first after an impact
         straddles it, so the estimator and the observer let one more sample of a
         domain pass."""
-        socket = self._sub() if self.reflected else None
+        socket = self._controller_model() if self.reflected else None
         settle = 1 if self.config.sensors == "hardware" else 0
         model, period = self._stance_model(gait), self.config.period_s
         if self.source == "momentum-observer":
@@ -136,13 +139,29 @@ class Prosthesis(Diagram):
         """A prosthesis model of its own for one part."""
         return PlanarModel(self.sub_urdf)
 
+    def _controller_model(self) -> PlanarModel:
+        """The controller's prosthesis model (its swing law, and its stance QP but for
+        -fest-ri), shared with -fest-ri's estimator as its socket model: eq. 11 there at
+        x̄_{k−1} reuses what the controller computed at the last tick (``_stance_model``)."""
+        if self._controller_sub is None:
+            self._controller_sub = self._sub()
+        return self._controller_sub
+
     def _stance_model(self, gait: Gait) -> PlanarModel:
         """The stance QP's and the estimator's model: the prosthesis alone, or for
-        -fest-ri the prosthesis with the human's reflected inertia."""
-        if not self.reflected:
-            return self._sub()
-        return ReflectedHumanModel(self.sub_urdf, PlanarModel(self.human_urdf),
-                                   gait.domain("ps"), self.config.reflected_inertia)
+        -fest-ri the prosthesis with the human's reflected inertia.
+
+        One model for both: the estimator's eq. 11 at tick k asks for D̄(q̄_{k−1}) and
+        H̄(x̄_{k−1}), which the QP computed at tick k−1 from the same x̄; the model keeps
+        what it computed at its last state (``PlanarModel.memoized``: exact, per state),
+        so the residual reuses it instead of setting the state again and asking Drake
+        (or, for -fest-ri, the reflected-inertia map) a second time."""
+        if self._stance is None and not self.reflected:
+            self._stance = self._controller_model()
+        elif self._stance is None:
+            self._stance = ReflectedHumanModel(self.sub_urdf, PlanarModel(self.human_urdf),
+                                               gait.domain("ps"), self.config.reflected_inertia)
+        return self._stance
 
     def _sensors(self, gait: Gait, params: ProsthesisParams) -> LeafSystem:
         full = PlanarModel(self.full_urdf)
@@ -171,7 +190,7 @@ class Prosthesis(Diagram):
 
     def _controller(self, gait: Gait, params: ProsthesisParams,
                     factory: ControllerFactory | None) -> LeafSystem:
-        sub = self._sub()
+        sub = self._controller_model()
         args = (ProsthesisSubsystem(sub), gait, torque_limits(params, sub.actuator_names()),
                 self.config)
         controller = (factory(*args) if factory is not None

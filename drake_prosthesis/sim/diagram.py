@@ -132,9 +132,11 @@ def add_zero_torque(builder: DiagramBuilder, plant: HumanProsthesisPlant) -> Non
 
 def add_human(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: Gait,
               config: ScenarioConfig) -> HumanController:
-    """The human: u_r from the full state x and the prosthesis torque u_s (§IV)."""
+    """The human: u_r from the full state x and the prosthesis torque u_s (§IV); eq. 1-2
+    solved as the plant solves them (``plant.dynamics``)."""
     human = builder.AddNamedSystem("human_controller", HumanController(
-        PlanarModel(plant.model.urdf), plant.constraints_per_domain(), gait, config.human))
+        PlanarModel(plant.model.urdf), plant.constraints_per_domain(), gait, config.human,
+        dynamics=config.plant.dynamics))
     for port in ("x", "domain"):
         builder.Connect(plant.GetOutputPort(port), human.GetInputPort(port))
     builder.Connect(human.GetOutputPort("u_r"), plant.GetInputPort("u_r"))
