@@ -86,6 +86,12 @@ def bench_tick(table: Table, quick: bool) -> None:
     table.add("tick: ratio drake-osqp/workspace CPU (medians)", "×",
               [statistics.median(r["drake_cpu"]) / statistics.median(r["update_cpu"])],
               fmt="{:.2f}")
+    table.add("tick: as in the loop, estimator sharing the QP's model, CPU", "µs",
+              r["shared_cpu"], f"≤ {TICK_CPU_TARGET_US:.0f}",
+              statistics.median(r["shared_cpu"]) <= TICK_CPU_TARGET_US)
+    table.add("tick: ratio separate/shared model CPU (paired)", "×", r["ratio_shared"],
+              fmt="{:.2f}")
+    table.add("tick: |u_shared - u_workspace|", "Nm", r["max_du_shared"], fmt="{:.1e}")
     table.add("tick: of which residual_dynamics", "µs", r["residual"])
     table.add("tick: of which OSQP Solve (update)", "µs", r["osqp"])
     table.add("tick: of which OSQP Solve (rebuilt)", "µs", r["osqp_rebuild"])

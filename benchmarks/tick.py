@@ -86,6 +86,9 @@ class TickSetup:
     rebuilt_qp: RebuiltIDCLFQP
     drake_qp: IDCLFQP
     gait: DomainGait
+    #: The controller's QP again (same weights, its own workspace and model), whose model
+    #: the estimator shares as in the loop (``Prosthesis._stance_model``).
+    shared_qp: IDCLFQP | None = None
 
 
 def stance_ticks(steps: float = 1.0, max_states: int = 200) -> list[TickInput]:
@@ -134,7 +137,25 @@ def setup(steps: float = 1.0, max_states: int = 200) -> TickSetup:
     rebuilt = RebuiltIDCLFQP(ProsthesisSubsystem(PlanarModel(urdf)), controller.clf, u_max,
                              drake_weights)
     drake = IDCLFQP(ProsthesisSubsystem(PlanarModel(urdf)), controller.clf, u_max, drake_weights)
-    return TickSetup(inputs, estimators, qp, rebuilt, drake, controller.gait_ps)
+    shared = IDCLFQP(ProsthesisSubsystem(PlanarModel(urdf)), controller.clf, u_max, qp.weights)
+    return TickSetup(inputs, estimators, qp, rebuilt, drake, controller.gait_ps, shared)
+
+
+def prime_shared(s: TickSetup, i: TickInput) -> None:
+    """The shared model as the loop leaves it before tick k: the QP of tick k−1 computed
+    D̄ and H̄ at x̄_{k−1} (the logged ticks are thinned, so that tick is not the previous
+    input)."""
+    m = s.shared_qp.model
+    m.mass_matrix(i.q_prev)
+    m.bias(i.q_prev, i.v_prev)
+
+
+def shared_tick(s: TickSetup, i: TickInput) -> tuple[np.ndarray, QPResult]:
+    """The -fest tick as the loop runs it since the estimator shares the QP's model: the
+    residual reads the D̄, H̄ held from the last tick (``prime_shared`` first)."""
+    residual = residual_dynamics(s.shared_qp.model, i.q_prev, i.v_prev, i.v, i.dt, i.u_prev,
+                                 i.JtL_prev)
+    return residual, s.shared_qp.solve(i.q, i.v, s.gait, i.force)
 
 
 def tick(s: TickSetup, variant: str, i: TickInput) -> tuple[np.ndarray, QPResult]:
@@ -161,12 +182,15 @@ def run_ticks(s: TickSetup, repeats: int) -> dict[str, list[float]]:
     out: dict[str, list[float]] = {k: [] for k in ("update", "update_cpu", "rebuild", "ratio",
                                                    "residual", "osqp", "osqp_rebuild",
                                                    "max_du", "drake", "drake_cpu",
-                                                   "osqp_drake", "max_du_drake")}
+                                                   "osqp_drake", "max_du_drake",
+                                                   "shared_cpu", "ratio_shared", "max_du_shared")}
     clock, cpu = time.perf_counter_ns, time.thread_time_ns
     for i in s.inputs:  # warm-up: one pass of each
         tick(s, "update", i)
         tick(s, "rebuild", i)
         tick(s, "drake", i)
+        prime_shared(s, i)
+        shared_tick(s, i)
     for _ in range(repeats):
         for i in s.inputs:
             c0, t0 = cpu(), clock()
@@ -193,6 +217,13 @@ def run_ticks(s: TickSetup, repeats: int) -> dict[str, list[float]]:
             out["osqp"].append(r_up.solve_time_s * 1e6)
             out["osqp_rebuild"].append(r_re.solve_time_s * 1e6)
             out["max_du"].append(float(np.max(np.abs(r_dr.u - r_re.u))))
+            prime_shared(s, i)
+            c6 = cpu()
+            _, r_sh = shared_tick(s, i)
+            c7 = cpu()
+            out["shared_cpu"].append((c7 - c6) / 1e3)
+            out["ratio_shared"].append((c1 - c0) / max(c7 - c6, 1))
+            out["max_du_shared"].append(float(np.max(np.abs(r_up.u - r_sh.u))))
     return out
 
 

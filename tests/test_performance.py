@@ -128,6 +128,36 @@ def test_unknown_human_dynamics_is_a_user_error(full_sim):
                         HumanControlConfig(), "fast")
 
 
+@pytest.mark.parametrize("law", ["id-clf-qp-fest", "id-clf-qp-fest-ri"])
+def test_estimator_sharing_the_controllers_model_gives_the_same_logs(monkeypatch, law):
+    """The force estimator on the stance QP's own model (reusing its D̄, H̄ of the last
+    tick) against the estimator on a model of its own, as before: every log bit for bit
+    over 0.3 s of walking (the model memoizes exactly per state)."""
+    from drake_prosthesis.control.prosthesis_controller import Diagnostics
+    from drake_prosthesis.prosthesis.prosthesis import Prosthesis
+    from drake_prosthesis.sim.scenarios import load_scenario
+    from drake_prosthesis.sim.simulation import simulate
+
+    config = load_scenario("paper-sim", controller=law, steps=1)
+    config.max_sim_time_s = 0.3
+    timing = Diagnostics._fields.index("qp_solve_us")  # wall-clock, not state
+
+    def logs():
+        out = dict(simulate(config).logs)
+        out["diagnostics"] = np.delete(out["diagnostics"], timing, axis=1)
+        return out
+
+    shared = logs()
+    stance_model = Prosthesis._stance_model
+    monkeypatch.setattr(Prosthesis, "_controller_model", Prosthesis._sub)
+    monkeypatch.setattr(Prosthesis, "_stance_model", lambda self, gait: (
+        setattr(self, "_stance", None), stance_model(self, gait))[1])
+    separate = logs()
+    assert shared.keys() == separate.keys()
+    for key in shared:
+        assert np.array_equal(shared[key], separate[key]), key
+
+
 def test_unknown_plant_dynamics_is_a_user_error():
     with pytest.raises(UserError, match="dynamics must be one of drake, reference"):
         PlantConfig(dynamics="fast").validate("plant.")

@@ -73,17 +73,29 @@ def test_force_source_is_the_most_any_law_needs():
     assert force_source(config) == "none"
 
 
-def test_each_system_has_a_model_of_its_own():
-    built = dp.build_diagram(dp.load_scenario("paper-sim", controller="id-clf-qp-ff"))
+@pytest.mark.parametrize("law", ["id-clf-qp-ff", "id-clf-qp-fest-ri"])
+def test_each_system_has_a_model_of_its_own(law):
+    """One model per system, but the controller and its force estimator (one processor)
+    share theirs: the stance QP's model is the estimator's (-fest-ri: the reflected one;
+    the controller's own is the estimator's socket model), so eq. 11 at x̄_{k−1} reads the
+    D̄, H̄ the QP computed there (tests/test_performance.py: the same logs bit for bit)."""
+    built = dp.build_diagram(dp.load_scenario("paper-sim", controller=law))
     systems = {s.get_name(): s for s in built.diagram.GetSystems()}
     p = built.prosthesis
+    assert p.estimator.model is p.controller.qp.model
+    if law == "id-clf-qp-fest-ri":
+        assert p.estimator.socket_model is p.controller.model
+    else:
+        assert p.estimator.model is p.controller.model
     models = [built.plant.model, systems["human_controller"].model,
               systems["interaction_force_oracle"].model, systems["torso_push"].model
               if "torso_push" in systems else None, p.sensors.full, p.sensors.sub,
               p.estimator.model, p.controller.model, systems["true_state"].full,
               systems["force_truth"].sub.model]
     models = [m for m in models if m is not None]
-    assert len({id(m) for m in models}) == len(models)
+    # the one shared pair (-ff: estimator and controller; -fest-ri's reflected stance
+    # model is not in the list), every other model distinct
+    assert len({id(m) for m in models}) == len(models) - (law == "id-clf-qp-ff")
 
 
 def test_one_torque_limit_for_the_controller_the_qp_and_the_motor():

@@ -17,7 +17,8 @@ diagram of the loop alone. A ``zero-torque`` scenario (passive) replaces
 the human and the prosthesis by zero sources.
 
 Every system has a ``PlanarModel`` of its own (the plant's, the human's,
-the oracle's, each part of the prosthesis's).
+the oracle's, each part of the prosthesis's), but the prosthesis controller and its
+force estimator, which share theirs (``Prosthesis._stance_model``).
 """
 
 from __future__ import annotations
