@@ -158,6 +158,15 @@ def test_estimator_sharing_the_controllers_model_gives_the_same_logs(monkeypatch
         assert np.array_equal(shared[key], separate[key]), key
 
 
+def test_unknown_tick_mean_truth_is_a_user_error():
+    from drake_prosthesis.sim.scenarios import load_scenario
+
+    config = load_scenario("paper-sim")
+    config.tick_mean_truth = "sometimes"
+    with pytest.raises(UserError, match="tick_mean_truth must be one of auto, on, off"):
+        config.validate("")
+
+
 def test_unknown_plant_dynamics_is_a_user_error():
     with pytest.raises(UserError, match="dynamics must be one of drake, reference"):
         PlantConfig(dynamics="fast").validate("plant.")
@@ -264,20 +273,28 @@ def test_osqp_workspace_gives_the_torque_of_drakes_osqpsolver(stance_ticks, sett
     assert len(s.inputs) >= 50 and agree >= 0.9 * len(s.inputs)
 
 
-@pytest.mark.parametrize("stance, systems, mid_tick", [
-    ("pd", set(), False),
-    ("id-clf-qp-ff", {"force_truth", "true_state"}, False),
-    ("id-clf-qp-fest-ri", {"force_truth", "true_state"}, True),
+@pytest.mark.parametrize("stance, systems, mid_tick, rate_hz, tick_mean", [
+    ("pd", set(), False, 1000.0, "auto"),
+    ("id-clf-qp-ff", {"force_truth", "true_state"}, False, 1000.0, "auto"),
+    ("id-clf-qp-fest-ri", {"force_truth", "true_state"}, True, 1000.0, "auto"),
+    ("id-clf-qp-fest", {"force_truth", "true_state"}, True, 5000.0, "auto"),
+    ("id-clf-qp-fest", {"force_truth", "true_state"}, False, 20000.0, "auto"),
+    ("id-clf-qp-fest", {"force_truth", "true_state"}, True, 20000.0, "on"),
+    ("id-clf-qp-fest-ri", {"force_truth", "true_state"}, False, 1000.0, "off"),
 ])
-def test_force_truth_tap_only_where_a_metric_reads_it(stance, systems, mid_tick):
+def test_force_truth_tap_only_where_a_metric_reads_it(stance, systems, mid_tick, rate_hz,
+                                                      tick_mean):
     """The true-force tap (and its ideal sensors) only for a QP stance law, whose
     ``force_estimate_nrmse`` reads it; its mid-tick sample (a periodic event every tick)
-    only for an estimated-force law (``force_estimate_nrmse_tick_mean``). The exact-F_f
-    oracle only where a law asks for it: paper-sim's swing law does, for every stance law."""
+    only for an estimated-force law (``force_estimate_nrmse_tick_mean``), and there as
+    ``tick_mean_truth`` asks ("auto": up to 5 kHz). The exact-F_f oracle only where a law
+    asks for it: paper-sim's swing law does, for every stance law."""
     from drake_prosthesis.sim.diagram import TICK_LOGS, build_diagram
     from drake_prosthesis.sim.scenarios import load_scenario
 
-    built = build_diagram(load_scenario("paper-sim", controller=stance))
+    config = load_scenario("paper-sim", controller=stance)
+    config.prosthesis.rate_hz, config.tick_mean_truth = rate_hz, tick_mean
+    built = build_diagram(config)
     names = {s.get_name() for s in built.diagram.GetSystems()}
     assert names & {"force_truth", "true_state"} == systems
     assert "interaction_force_oracle" in names

@@ -196,7 +196,7 @@ def add_taps_and_loggers(builder: DiagramBuilder, built: BuiltDiagram, config: S
     """What the paper's figure does not draw: the true-force tap, the loggers,
     the geometry for SceneGraph and, with a Meshcat, the visualizer and overlay."""
     plant = built.plant
-    joint_space, mid_tick = (force_truth_taps(built.prosthesis.config)
+    joint_space, mid_tick = (force_truth_taps(built.prosthesis.config, config.tick_mean_truth)
                              if built.prosthesis is not None else (False, False))
     if joint_space:
         add_force_truth(builder, plant, built.gait, built.prosthesis, mid_tick)
@@ -229,16 +229,29 @@ def _logger(builder: DiagramBuilder):
     return log
 
 
-def force_truth_taps(config: ProsthesisControlConfig) -> tuple[bool, bool]:
+#: ``tick_mean_truth: auto`` samples the true force mid-tick up to this prosthesis rate.
+TICK_MEAN_AUTO_MAX_HZ = 5000.0
+
+
+def force_truth_taps(config: ProsthesisControlConfig, tick_mean: str = "on"
+                     ) -> tuple[bool, bool]:
     """Which of the ``ForceTruth`` tap's outputs a run's metrics read (``sim.metrics``):
     the joint-space force for every QP stance law (``force_estimate_nrmse`` compares
     the interaction term the QP assumed with it; a PD stance has none), and the
     mid-tick sample only for the estimated-force laws (``force_estimate_nrmse_tick_mean``:
-    an estimate measures the tick's mean force). The mid-tick sample is a periodic
-    event at t_k + T/2, a second stop of the integrator every tick: 2 s of -ff
-    walking took 13.1 s of CPU with it, 9.6 s without."""
+    an estimate measures the tick's mean force) and as ``tick_mean``
+    (``ScenarioConfig.tick_mean_truth``) asks: "on", "off", or "auto" (on up to
+    ``TICK_MEAN_AUTO_MAX_HZ``). The mid-tick sample is a periodic event at t_k + T/2, a
+    second stop of the integrator every tick, after which every cache is recomputed (the
+    plant's solution and the continuous human law included): 2 s of -ff walking took
+    13.1 s of CPU with it, 9.6 s without; at 20 kHz it doubles the derivative evaluations
+    (6.0 → 3.0 per tick). At such rates the tick's mean and its end differ little
+    (``force_estimate_nrmse_same_tick`` remains)."""
     joint_space = config.stance != "pd"
-    return joint_space, joint_space and STANCE_FORCE.get(config.stance) == "estimator"
+    mid = joint_space and STANCE_FORCE.get(config.stance) == "estimator"
+    if tick_mean == "off" or (tick_mean == "auto" and config.rate_hz > TICK_MEAN_AUTO_MAX_HZ):
+        mid = False
+    return joint_space, mid
 
 
 def add_force_truth(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: Gait,

@@ -91,6 +91,10 @@ class ScenarioConfig:
     log_period_s: float = 0.002
     #: Whether a fall is a failed run (exit code 1); the passive drop expects one.
     fall_is_failure: bool = True
+    #: The true force sampled mid-tick for ``force_estimate_nrmse_tick_mean`` (an
+    #: estimated-force law): "on", "off", or "auto", on up to 5 kHz (above, the extra
+    #: integrator stop every tick doubles the cost; ``sim.diagram.force_truth_taps``).
+    tick_mean_truth: str = "auto"
 
     def validate(self, path: str) -> None:
         if self.model_config not in ("sim", "full"):
@@ -99,6 +103,9 @@ class ScenarioConfig:
             raise UserError(f"{path}steps must be >= 0, got {self.steps}")
         require_positive(path, "max_sim_time_s", self.max_sim_time_s)
         require_positive(path, "log_period_s", self.log_period_s)
+        if self.tick_mean_truth not in ("auto", "on", "off"):
+            raise UserError(f"{path}tick_mean_truth must be one of auto, on, off, not "
+                            f"'{self.tick_mean_truth}'")
         sensor_faults = self.faults.of_kinds(SENSOR_FAULTS)
         if sensor_faults and self.prosthesis.sensors != "hardware":
             raise UserError(f"{path}faults: '{sensor_faults[0].kind}' is a hardware sensor "
