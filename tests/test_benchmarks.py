@@ -13,7 +13,10 @@ ROOT = Path(__file__).resolve().parents[1]
 TICK_ROWS = ("tick: id-clf-qp-fest, QP updated in place (workspace)",
              "tick: same, this thread's CPU time",
              "tick: QP by Drake's OsqpSolver (drake-osqp), CPU", "tick: same QP rebuilt every tick",
-             "tick: ratio rebuild/update (paired)", "tick: |u_drake-osqp - u_rebuilt|")
+             "tick: ratio rebuild/update (paired)",
+             "tick: as in the loop, estimator sharing the QP's model, CPU",
+             "tick: ratio separate/shared model CPU (paired)",
+             "tick: |u_drake-osqp - u_rebuilt|")
 
 
 def test_quick_tick_table_prints():
