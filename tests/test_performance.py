@@ -66,6 +66,107 @@ def test_drake_stance_pinned_path_equals_the_eq3_reference(request, config, doma
             assert np.abs(reference[1]).max() > 1.0   # F_f is not trivially zero
 
 
+@pytest.mark.parametrize("which", ["plant's model", "own model", "model-error model"])
+def test_human_law_on_the_stance_pinned_path_equals_the_kkt_reference(full_sim, which):
+    """The human's feedback-linearizing law with eq. 1-2 from Drake's stance-pinned chain
+    (``dynamics="drake"``) gives the u_r, and the affine law u_r = K u_s + k the oracle
+    reads, of the law on the KKT system assembled in Python (``"reference"``), to 1e-8, on
+    random states of both domains: on the manifold and off it (a random q̇ with the foot
+    sliding: the chain's answer is exact whenever the interface is at rest, since the
+    base's translation enters neither D, H nor J̇_h q̇). The law's model is the plant's own
+    ``PlanarModel``, a model of its own, or a model-error plant's (human 1.2×, prosthesis
+    0.8× in mass: the human knows the true body)."""
+    from drake_prosthesis.control.human_controller import HumanControlConfig, HumanController
+    from drake_prosthesis.gait.gait_file import load_gait
+    from drake_prosthesis.models.generation import model_path
+    from drake_prosthesis.models.model_error import ModelError, true_plant_params
+    from drake_prosthesis.models.params import ModelParams
+    from drake_prosthesis.plant.planar_model import PlanarModel
+
+    if which == "model-error model":
+        error = ModelError(prosthesis_mass_scale=0.8, human_mass_scale=1.2)
+        plant_model = PlanarModel(model_path(true_plant_params(ModelParams(), error),
+                                             "human_prosthesis", "sim"))
+    else:
+        plant_model = full_sim
+    plant = HumanProsthesisPlant(plant_model)
+    gait, config = load_gait(), HumanControlConfig(rate_hz=0.0)
+
+    def law(dynamics):
+        model = plant_model if which == "plant's model" else PlanarModel(plant_model.urdf)
+        return HumanController(model, plant.constraints_per_domain(), gait, config, dynamics)
+
+    fast, reference = law("drake"), law("reference")
+    assert set(fast._pinned) == {PS, PNS} and not reference._pinned
+    rng = np.random.default_rng(7)
+    for domain in (PS, PNS):
+        for seed in range(6):
+            q, v, _, _ = _on_manifold(plant_model, plant, domain, seed)
+            if seed % 2:      # off the manifold: the stance foot sliding
+                v = random_state(plant_model, seed)[1]
+            u_s = rng.normal(scale=30, size=len(fast._s))
+            a, b = fast.torque(q, v, u_s, domain)[0], reference.torque(q, v, u_s, domain)[0]
+            assert np.abs(a - b).max() <= 1e-8 * max(1.0, np.abs(b).max())
+            assert np.abs(b).max() > 1.0
+            for x, y in zip(fast.torque_response(q, v, domain),
+                            reference.torque_response(q, v, domain), strict=True):
+                assert np.abs(x - y).max() <= 1e-8 * max(1.0, np.abs(y).max())
+            # q̈ = A u + a itself, every row (the law's outputs do not read the base's
+            # translation rows: J_y's columns there are zero)
+            for x, y in zip(fast.affine_response(q, v, domain),
+                            reference.affine_response(q, v, domain), strict=True):
+                assert np.abs(x - y).max() <= 1e-8 * max(1.0, np.abs(y).max())
+
+
+def test_unknown_human_dynamics_is_a_user_error(full_sim):
+    from drake_prosthesis.control.human_controller import HumanControlConfig, HumanController
+    from drake_prosthesis.gait.gait_file import load_gait
+
+    plant = HumanProsthesisPlant(full_sim)
+    with pytest.raises(UserError, match="dynamics must be one of drake, reference"):
+        HumanController(full_sim, plant.constraints_per_domain(), load_gait(),
+                        HumanControlConfig(), "fast")
+
+
+@pytest.mark.parametrize("law", ["id-clf-qp-fest", "id-clf-qp-fest-ri"])
+def test_estimator_sharing_the_controllers_model_gives_the_same_logs(monkeypatch, law):
+    """The force estimator on the stance QP's own model (reusing its D̄, H̄ of the last
+    tick) against the estimator on a model of its own, as before: every log bit for bit
+    over 0.3 s of walking (the model memoizes exactly per state)."""
+    from drake_prosthesis.control.prosthesis_controller import Diagnostics
+    from drake_prosthesis.prosthesis.prosthesis import Prosthesis
+    from drake_prosthesis.sim.scenarios import load_scenario
+    from drake_prosthesis.sim.simulation import simulate
+
+    config = load_scenario("paper-sim", controller=law, steps=1)
+    config.max_sim_time_s = 0.3
+    timing = Diagnostics._fields.index("qp_solve_us")  # wall-clock, not state
+
+    def logs():
+        out = dict(simulate(config).logs)
+        out["diagnostics"] = np.delete(out["diagnostics"], timing, axis=1)
+        return out
+
+    shared = logs()
+    stance_model = Prosthesis._stance_model
+    monkeypatch.setattr(Prosthesis, "_controller_model", Prosthesis._sub)
+    monkeypatch.setattr(Prosthesis, "_stance_model", lambda self, gait: (
+        setattr(self, "_stance", None), stance_model(self, gait))[1])
+    separate = logs()
+    assert shared.keys() == separate.keys()
+    for key in shared:
+        assert np.array_equal(shared[key], separate[key]), key
+
+
+def test_unknown_tick_mean_truth_is_a_user_error():
+    from drake_prosthesis.sim.scenarios import load_scenario
+
+    config = load_scenario("paper-sim")
+    config.tick_mean_truth = "sometimes"
+    with pytest.raises(UserError, match="tick_mean_truth must be one of auto, on, off"):
+        config.validate("")
+
+
 def test_unknown_plant_dynamics_is_a_user_error():
     with pytest.raises(UserError, match="dynamics must be one of drake, reference"):
         PlantConfig(dynamics="fast").validate("plant.")
@@ -172,20 +273,28 @@ def test_osqp_workspace_gives_the_torque_of_drakes_osqpsolver(stance_ticks, sett
     assert len(s.inputs) >= 50 and agree >= 0.9 * len(s.inputs)
 
 
-@pytest.mark.parametrize("stance, systems, mid_tick", [
-    ("pd", set(), False),
-    ("id-clf-qp-ff", {"force_truth", "true_state"}, False),
-    ("id-clf-qp-fest-ri", {"force_truth", "true_state"}, True),
+@pytest.mark.parametrize("stance, systems, mid_tick, rate_hz, tick_mean", [
+    ("pd", set(), False, 1000.0, "auto"),
+    ("id-clf-qp-ff", {"force_truth", "true_state"}, False, 1000.0, "auto"),
+    ("id-clf-qp-fest-ri", {"force_truth", "true_state"}, True, 1000.0, "auto"),
+    ("id-clf-qp-fest", {"force_truth", "true_state"}, True, 5000.0, "auto"),
+    ("id-clf-qp-fest", {"force_truth", "true_state"}, False, 20000.0, "auto"),
+    ("id-clf-qp-fest", {"force_truth", "true_state"}, True, 20000.0, "on"),
+    ("id-clf-qp-fest-ri", {"force_truth", "true_state"}, False, 1000.0, "off"),
 ])
-def test_force_truth_tap_only_where_a_metric_reads_it(stance, systems, mid_tick):
+def test_force_truth_tap_only_where_a_metric_reads_it(stance, systems, mid_tick, rate_hz,
+                                                      tick_mean):
     """The true-force tap (and its ideal sensors) only for a QP stance law, whose
     ``force_estimate_nrmse`` reads it; its mid-tick sample (a periodic event every tick)
-    only for an estimated-force law (``force_estimate_nrmse_tick_mean``). The exact-F_f
-    oracle only where a law asks for it: paper-sim's swing law does, for every stance law."""
+    only for an estimated-force law (``force_estimate_nrmse_tick_mean``), and there as
+    ``tick_mean_truth`` asks ("auto": up to 5 kHz). The exact-F_f oracle only where a law
+    asks for it: paper-sim's swing law does, for every stance law."""
     from drake_prosthesis.sim.diagram import TICK_LOGS, build_diagram
     from drake_prosthesis.sim.scenarios import load_scenario
 
-    built = build_diagram(load_scenario("paper-sim", controller=stance))
+    config = load_scenario("paper-sim", controller=stance)
+    config.prosthesis.rate_hz, config.tick_mean_truth = rate_hz, tick_mean
+    built = build_diagram(config)
     names = {s.get_name() for s in built.diagram.GetSystems()}
     assert names & {"force_truth", "true_state"} == systems
     assert "interaction_force_oracle" in names
