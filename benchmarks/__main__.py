@@ -254,7 +254,7 @@ def bench_floor(table: Table, quick: bool) -> None:
     table.add("floor: paper-sim -ff walk, CPU per sim s (whole call)", "s",
               [walk["cpu_per_sim_s"]], fmt="{:.2f}")
     kkt = floor.kkt_solve_times(n_calls)
-    table.add("floor: eq. 3's KKT solve in numpy (CPU)", "µs", kkt)
+    table.add("floor: eq. 3's KKT, assembled and solved (CPU)", "µs", kkt)
     one = rates["1 kHz"]["cpu_per_sim_s"]
     drake_us, kkt_us = statistics.median(calls), statistics.median(kkt)
     bounds = (("free controller, the human sharing the plant's calls, KKT free", 0.0, drake_us),
@@ -264,6 +264,13 @@ def bench_floor(table: Table, quick: bool) -> None:
         bound = floor.rtf_bound(one, walk["evals_per_ms"], per_eval_us, tick_us)
         table.add(f"floor: RTF bound (CPU): {what}", "×", [bound], f"≥ {RTF_CPU_TARGET:g}",
                   bound >= RTF_CPU_TARGET, fmt="{:.2f}")
+    high = rates[f"{HIGH_RATE_HZ / 1e3:g} kHz"]
+    high_us_per_ms = (1e3 * high["cpu_per_sim_s"] + high["evals_per_ms"] * 2 * (drake_us + kkt_us)
+                      + HIGH_RATE_HZ / 1e3 * TICK_CPU_TARGET_US)
+    high_bound_s = 20 * walk["sim_s_per_step"] * high_us_per_ms / 1e3
+    table.add(f"floor: 20-step -fest at {HIGH_RATE_HZ / 1e3:g} kHz, CPU bound (as built, tick "
+              f"{TICK_CPU_TARGET_US:g} µs)", "s", [high_bound_s], f"≤ {HIGH_RATE_TARGET_S:g}",
+              high_bound_s <= HIGH_RATE_TARGET_S, fmt="{:.0f}")
 
 
 RUNNERS = {"tick": bench_tick, "sim": bench_sim, "gait": bench_gait, "memory": bench_memory,

@@ -138,7 +138,10 @@ def drake_call_times(urdf: str, n: int) -> list[float]:
 
 
 def kkt_solve_times(n: int, nv: int = 10, rows: int = 5) -> list[float]:
-    """Thread CPU µs of eq. 3's KKT solve in numpy ([D −Jᵀ; J 0] of a walk's size)."""
+    """Thread CPU µs of eq. 3's KKT solve ([D −Jᵀ; J 0] of a walk's size): assembled
+    in numpy, solved by ``common.linalg.solve`` (LAPACK's dgesv, as the in-loop solves)."""
+    from drake_prosthesis.common.linalg import solve
+
     rng = np.random.default_rng(1)
     times = []
     for _ in range(n):
@@ -146,7 +149,7 @@ def kkt_solve_times(n: int, nv: int = 10, rows: int = 5) -> list[float]:
         d, j = a @ a.T + nv * np.eye(nv), rng.normal(size=(rows, nv))
         rhs = rng.normal(size=nv + rows)
         t0 = time.thread_time_ns()
-        np.linalg.solve(np.block([[d, -j.T], [j, np.zeros((rows, rows))]]), rhs)
+        solve(np.block([[d, -j.T], [j, np.zeros((rows, rows))]]), rhs)
         times.append((time.thread_time_ns() - t0) / 1e3)
     return times
 
@@ -158,7 +161,8 @@ def real_walk_evaluations(sim_s: float) -> dict[str, float]:
 
     s = walk(sim_s)
     return {"evals_per_ms": s["diagnostics"]["derivative_evaluations"] / s["sim_time_s"] / 1e3,
-            "cpu_per_sim_s": s["total_cpu_s"] / s["sim_time_s"]}
+            "cpu_per_sim_s": s["total_cpu_s"] / s["sim_time_s"],
+            "sim_s_per_step": s["sim_time_s"] / max(1, s["steps_completed"])}
 
 
 def rtf_bound(structure_cpu_per_sim_s: float, evals_per_ms: float, drake_us: float,
