@@ -46,6 +46,10 @@ class StabilityOptions:
     #: Newton iterations at most, and the scaled residual ‖P(ξ) − ξ‖ that ends them.
     newton_iterations: int = 4
     tolerance: float = 1e-3
+    #: Broyden's secant update of the Newton Jacobian (False: a chord on ∂P/∂ξ(ξ₀)).
+    broyden: bool = True
+    #: Newton steps with the Jacobian taken again at the best iterate (0: none).
+    polish: int = 2
     #: The controller's stance prior: a section coordinate ("state") or held ("held").
     prior: str = "state"
     #: Strides of the prediction check (0: none), and the perturbation's scaled size.
@@ -85,6 +89,10 @@ class Certificate:
     validation: dict | None = None
     #: max |λ| of ∂P/∂ξ at ξ₀ (the run's crossing), beside the one at ξ*.
     lambda_max_at_xi0: float = float("nan")
+    #: Newton's residual history, the Jacobians' step noise, the polish's moves.
+    newton: dict = dc.field(default_factory=dict)
+    #: With ``prior="held"``: the prior every stride started with.
+    held_prior: list | None = None
 
     @property
     def lambda_max(self) -> float:
@@ -115,7 +123,8 @@ class Certificate:
             "stride_s": self.stride_s, "step_s": list(self.step_s),
             "converge_strides_s": self.converge_strides_s,
             "map_evaluations": self.evaluations, "wall_s": self.wall_s,
-            "validation": self.validation,
+            "validation": self.validation, "newton": self.newton,
+            "held_prior": self.held_prior,
         }
 
 
@@ -123,53 +132,108 @@ def scaled_residual(P, xi: np.ndarray, image: np.ndarray) -> float:
     return float(np.linalg.norm((image - xi) / P.coords.scales()))
 
 
-def jacobian(P, xi: np.ndarray, step: float) -> np.ndarray:
-    """∂P/∂ξ by central differences, the step ``step`` × ``scales`` per coordinate."""
+def jacobian(P, xi: np.ndarray, step: float, image: np.ndarray | None = None,
+             noise: list | None = None) -> np.ndarray:
+    """∂P/∂ξ by central differences, the step ``step`` × ``scales`` per coordinate.
+
+    With ``image`` = P(ξ) and a list ``noise``: appends the scaled size of the
+    central difference's second-order term, max over columns of
+    ‖(P(ξ + h e_i) + P(ξ − h e_i))/2 − P(ξ)‖ — what the linear model misses at
+    the step h (the map's curvature and roughness there): the level below which a
+    Newton residual cannot be told from the Jacobian's own error.
+    """
     h = step * P.coords.scales()
     J = np.zeros((len(xi), len(xi)))
+    worst = 0.0
     for i in range(len(xi)):
         e = np.zeros(len(xi))
         e[i] = h[i]
-        J[:, i] = (P(xi + e) - P(xi - e)) / (2 * h[i])
+        plus, minus = P(xi + e), P(xi - e)
+        J[:, i] = (plus - minus) / (2 * h[i])
+        if image is not None:
+            worst = max(worst, float(np.linalg.norm(((plus + minus) / 2 - image)
+                                                    / P.coords.scales())))
+    if noise is not None and image is not None:
+        noise.append(worst)
     return J
 
 
+def broyden_update(J: np.ndarray, dxi: np.ndarray, dimage: np.ndarray,
+                   scales: np.ndarray) -> np.ndarray:
+    """Broyden's rank-one update of ∂P/∂ξ (in scaled units) so that J dξ = dP along
+    the last Newton step (the secant condition); the rest of J unchanged."""
+    s = dxi / scales
+    y = dimage / scales
+    Js = np.diag(1 / scales) @ J @ np.diag(scales)
+    Js = Js + np.outer(y - Js @ s, s) / float(s @ s)
+    return np.diag(scales) @ Js @ np.diag(1 / scales)
+
+
 def newton_fixed_point(P, xi0: np.ndarray, image: np.ndarray, options: StabilityOptions,
-                       log=print
+                       log=print, info: dict | None = None
                        ) -> tuple[np.ndarray, np.ndarray, float, int, np.ndarray, str, np.ndarray]:
-    """Newton (a chord iteration on the Jacobian at ξ₀, damped: a step is halved
-    until the residual falls) on P(ξ) − ξ = 0.
+    """Newton on P(ξ) − ξ = 0 from ξ₀, damped (a step is halved until the residual
+    falls), its Jacobian the central difference at ξ₀ updated by Broyden's rank-one
+    secant after every evaluated step (``options.broyden``; else a chord on it).
+
+    If Newton moved ξ more than one step h, ∂P/∂ξ is taken again at the best
+    iterate, and up to ``options.polish`` more Newton steps are made with it
+    (each kept only if it lowers the residual; the certificate's Jacobian is the
+    one taken, at most the polish's steps from the reported ξ*).
 
     ``P``: the map (a callable with ``coords.scales()``), ``image`` = P(ξ₀).
     Returns ξ*, P(ξ*), the scaled residual, the iterations, ∂P/∂ξ and where it
-    was taken ("xi0", or "xi_star" when Newton moved ξ more than one step h),
-    and ∂P/∂ξ(ξ₀).
+    was taken ("xi0", or "xi_star"), and ∂P/∂ξ(ξ₀). ``info`` (a dict) receives
+    the residual history, the Jacobians' step noise (``jacobian``) and the
+    polish's moves.
     """
-    J = J0 = jacobian(P, xi0, options.step)
+    scales = P.coords.scales()
+    noise: list = []
+    J = J0 = jacobian(P, xi0, options.step, image, noise)
     at = "xi0"
     xi, r, it = xi0.copy(), scaled_residual(P, xi0, image), 0
-    A = J - np.eye(len(xi))
-    while r > options.tolerance and it < options.newton_iterations:
-        it += 1
-        step = -np.linalg.solve(A, image - xi)
-        for _ in range(4):  # damped: halve the step until the residual falls
-            trial = xi + step
-            trial_image = P(trial)
-            trial_r = scaled_residual(P, trial, trial_image)
-            log(f"  Newton {it}: residual {trial_r:.3g} (scaled), "
-                f"step {np.linalg.norm(step / P.coords.scales()):.3g}")
-            if trial_r < r:
+    history = [r]
+
+    def newton_steps(J, xi, image, r, iterations, update):
+        done = 0
+        while r > options.tolerance and done < iterations:
+            done += 1
+            step = -np.linalg.solve(J - np.eye(len(xi)), image - xi)
+            for _ in range(4):  # damped: halve the step until the residual falls
+                trial = xi + step
+                trial_image = P(trial)
+                trial_r = scaled_residual(P, trial, trial_image)
+                log(f"  Newton {len(history)}: residual {trial_r:.3g} (scaled), "
+                    f"step {np.linalg.norm(step / scales):.3g}")
+                if update:
+                    J = broyden_update(J, trial - xi, trial_image - image, scales)
+                if trial_r < r:
+                    break
+                step = step / 2
+            if trial_r >= r:
+                log("  Newton: no step lowers the residual; the best iterate is kept")
                 break
-            step = step / 2
-        if trial_r >= r:
-            log("  Newton: no step lowers the residual; the best iterate is kept")
-            break
-        xi, image, r = trial, trial_image, trial_r
-    moved = float(np.linalg.norm((xi - xi0) / P.coords.scales()))
+            xi, image, r = trial, trial_image, trial_r
+            history.append(r)
+        return J, xi, image, r, done
+
+    _, xi, image, r, it = newton_steps(J, xi, image, r, options.newton_iterations,
+                                       options.broyden)
+    moved = float(np.linalg.norm((xi - xi0) / scales))
+    polish_moves = []
     if moved > options.step:
-        J = jacobian(P, xi, options.step)
+        J = jacobian(P, xi, options.step, image, noise)
         at = "xi_star"
-    log(f"  fixed point moved {moved:.3g} (scaled) from xi0; Jacobian at {at}")
+        if options.polish:
+            before = xi.copy()
+            _, xi, image, r, done = newton_steps(J, xi, image, r, options.polish, False)
+            it += done
+            polish_moves.append(float(np.linalg.norm((xi - before) / scales)))
+    log(f"  fixed point moved {moved:.3g} (scaled) from xi0; Jacobian at {at}; "
+        f"residual {r:.3g}; the Jacobian's step noise {noise[-1]:.3g}")
+    if info is not None:
+        info.update(residual_history=history, jacobian_step_noise=noise,
+                    polish_moved_scaled=polish_moves)
     return xi, image, r, it, J, at, J0
 
 
@@ -184,19 +248,31 @@ def converged_crossing(P: ReturnMap, steps: int) -> tuple[Crossing, list[float]]
 
 
 def certify(config: ScenarioConfig, options: StabilityOptions,
-            log=print) -> Certificate:
-    """Fixed point, Jacobian and eigenvalues of the scenario's stride map (module doc)."""
+            log=print, start_from: np.ndarray | None = None) -> Certificate:
+    """Fixed point, Jacobian and eigenvalues of the scenario's stride map (module doc).
+
+    ``start_from``: a cached ξ* (a previous certificate's) to start Newton from
+    instead of the run's crossing; the run from the orbit is still made (its
+    strides and, with ``prior="held"``, the prior it holds).
+    """
     options.validate()
     wall0 = time.perf_counter()
     P = ReturnMap(config, options.prior)
     start, strides = converged_crossing(P, options.steps_to_converge)
     P.held_prior = start.prior if options.prior == "held" else None
     xi0 = start.xi
+    if start_from is not None:
+        if np.shape(start_from) != np.shape(xi0):
+            raise UserError(f"the cached fixed point has {np.size(start_from)} coordinates, "
+                            f"this section {np.size(xi0)}")
+        xi0 = np.asarray(start_from, dtype=float)
     image = P(xi0)
     r0 = scaled_residual(P, xi0, image)
-    log(f"  xi0 after {options.steps_to_converge} steps: residual {r0:.3g} (scaled); "
+    log(f"  xi0 {'(cached)' if start_from is not None else ''} after "
+        f"{options.steps_to_converge} steps: residual {r0:.3g} (scaled); "
         f"strides {np.round(strides, 4).tolist()} s")
-    xi, image, r, it, J, at, J0 = newton_fixed_point(P, xi0, image, options, log)
+    info: dict = {}
+    xi, image, r, it, J, at, J0 = newton_fixed_point(P, xi0, image, options, log, info)
     lam, V = np.linalg.eig(J)
     order = np.argsort(-np.abs(lam))
     P(xi)  # the stride at ξ* once more, for its timing
@@ -207,6 +283,8 @@ def certify(config: ScenarioConfig, options: StabilityOptions,
                        P.evaluations, 0.0)
     lam0 = np.linalg.eigvals(J0)
     cert.lambda_max_at_xi0 = float(np.abs(lam0).max())
+    cert.newton = info
+    cert.held_prior = None if P.held_prior is None else np.asarray(P.held_prior).tolist()
     if options.validate_strides:
         cert.validation = validate(P, cert, options)
     cert.evaluations = P.evaluations
@@ -214,36 +292,70 @@ def certify(config: ScenarioConfig, options: StabilityOptions,
     return cert
 
 
+def _walk(P: ReturnMap, xi: np.ndarray, strides: int) -> tuple[list[np.ndarray], str | None]:
+    """The real closed loop from ξ on Σ (nothing restarted after the start): the
+    crossings it reaches, ξ first, within ``strides`` strides, and why it stopped
+    early (None: it walked them all)."""
+    P.start(xi)
+    crossings = [np.asarray(xi, dtype=float)]
+    for _ in range(strides):
+        try:
+            crossings.append(P.advance_strides(1)[0].xi)
+        except WalkerFell as e:
+            return crossings, str(e)
+    return crossings, None
+
+
 def validate(P: ReturnMap, cert: Certificate, options: StabilityOptions) -> dict:
-    """The prediction check: the closed loop from ξ* and from ξ* + δ v_max."""
+    """The prediction check: the closed loop from ξ* and from ξ* + δ v_max.
+
+    The deviation Δ_k = ξ_k(perturbed) − ξ_k(base) on the dominant left
+    eigenvector, |wᴴΔ_k| = |λ_max|ᵏ |wᴴΔ₀| in the linear regime, over the strides
+    both runs walk (a run that falls stops there: with |λ_max| > 1 the check is
+    how fast the deviation grows before the fall). Also each run's own deviation
+    from ξ*, |wᴴ(ξ_k − ξ*)|, and, with |λ_max| > 1, the strides the eigenvalue
+    predicts for the base run to reach the deviation at which the perturbed run
+    fell (both start on the same mode: the base one at its Newton residual).
+    """
     k = cert.dominant
     scales = P.coords.scales()
     v = cert.eigenvectors[:, k]
     direction = np.real(v) if np.linalg.norm(np.real(v)) > 1e-9 else np.imag(v)
     direction = direction / np.linalg.norm(direction / scales)
     w = np.linalg.inv(cert.eigenvectors)[k]  # the left eigenvector of λ_max (wᴴ v_j = δ_kj)
-    runs = {}
-    for name, xi in (("base", cert.xi_star),
-                     ("perturbed", cert.xi_star + options.validate_size * direction)):
-        P.start(xi)
-        try:
-            runs[name] = [xi] + [c.xi for c in P.advance_strides(options.validate_strides)]
-        except WalkerFell as e:
-            runs[name] = None
-            fell = str(e)
-    if runs["base"] is None or runs["perturbed"] is None:
-        return {"fell": fell, "predicted_ratio": cert.lambda_max}
-    deltas = [p - b for p, b in zip(runs["perturbed"], runs["base"], strict=True)]
+    n = options.validate_strides
+    base, base_fell = _walk(P, cert.xi_star, n)
+    pert, pert_fell = _walk(P, cert.xi_star + options.validate_size * direction, n)
+    common = min(len(base), len(pert))
+    deltas = [pert[i] - base[i] for i in range(common)]
     modal = np.array([abs(w @ d) for d in deltas])
     norms = np.array([np.linalg.norm(d / scales) for d in deltas])
-    ratios = modal[1:] / modal[:-1]
-    n = options.validate_strides
-    measured = float((modal[-1] / modal[0]) ** (1.0 / n))
-    slope = float(np.exp(np.polyfit(np.arange(n + 1), np.log(modal), 1)[0]))
+    own = {name: [float(abs(w @ (x - cert.xi_star))) for x in run]
+           for name, run in (("base", base), ("perturbed", pert))}
     predicted = cert.lambda_max
-    return {"strides": n, "size_scaled": options.validate_size,
-            "predicted_ratio": predicted, "measured_ratio": measured,
-            "measured_ratio_fit": slope, "per_stride_ratios": ratios.tolist(),
-            "modal_deviation": modal.tolist(), "deviation_norm_scaled": norms.tolist(),
-            "relative_error": abs(measured - predicted) / predicted,
-            "within_20_percent": bool(abs(measured - predicted) <= 0.2 * predicted)}
+    out = {"strides": n, "size_scaled": options.validate_size, "predicted_ratio": predicted,
+           "base_strides_walked": len(base) - 1, "perturbed_strides_walked": len(pert) - 1,
+           "base_fell": base_fell, "perturbed_fell": pert_fell,
+           "modal_deviation": modal.tolist(), "deviation_norm_scaled": norms.tolist(),
+           "modal_deviation_from_xi_star": own}
+    if base_fell or pert_fell:
+        out["fell"] = pert_fell or base_fell
+    m = common - 1  # strides over which both walked
+    if m < 1:
+        return out
+    ratios = modal[1:] / modal[:-1]
+    measured = float((modal[-1] / modal[0]) ** (1.0 / m))
+    slope = (float(np.exp(np.polyfit(np.arange(m + 1), np.log(modal), 1)[0])) if m >= 2
+             else measured)
+    out.update(measured_strides=m, measured_ratio=measured, measured_ratio_fit=slope,
+               per_stride_ratios=ratios.tolist(),
+               relative_error=abs(measured - predicted) / predicted,
+               within_20_percent=bool(abs(measured - predicted) <= 0.2 * predicted))
+    if predicted > 1 and pert_fell and own["base"][0] > 0:
+        # The deviation along w at the perturbed run's last crossing before its fall,
+        # and the strides |λ|ᵏ needs to take the base run's own deviation there.
+        reach = own["perturbed"][-1]
+        out["fall_deviation"] = reach
+        out["predicted_base_strides_to_fall_deviation"] = float(
+            math.log(reach / own["base"][0]) / math.log(predicted))
+    return out

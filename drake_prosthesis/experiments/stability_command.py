@@ -26,10 +26,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--step", type=float, default=1e-2,
                    help="central-difference step (rad; x10 in rad/s, x1000 in N)")
     p.add_argument("--newton-iterations", type=int, default=4)
+    p.add_argument("--chord", action="store_true",
+                   help="Newton on the Jacobian at xi0 (no Broyden update)")
+    p.add_argument("--polish", type=int, default=2,
+                   help="Newton steps with the Jacobian taken again at the best iterate")
+    p.add_argument("--start-from", type=Path, default=None,
+                   help="a previous result (JSON): Newton starts from its xi* (cached)")
     p.add_argument("--prior", choices=("state", "held"), default="state",
                    help="a last-stance prior: a section coordinate, or held at the run's value")
     p.add_argument("--validate-strides", type=int, default=6,
                    help="strides of the prediction check (0: none)")
+    p.add_argument("--validate-size", type=float, default=5e-2,
+                   help="the check's perturbation along the dominant eigenvector (scaled)")
     p.add_argument("--out", type=Path, default=Path("out/stability"))
 
 
@@ -67,21 +75,37 @@ def run(args) -> int:
     config = load_config(args)
     options = StabilityOptions(steps_to_converge=args.steps_to_converge, step=args.step,
                                newton_iterations=args.newton_iterations, prior=args.prior,
-                               validate_strides=args.validate_strides)
+                               validate_strides=args.validate_strides,
+                               validate_size=args.validate_size, broyden=not args.chord,
+                               polish=args.polish)
     options.validate()
+    if options.polish < 0:
+        raise UserError("--polish must be >= 0")
     name = case_name(config.name, config.controller, args.subject_height, args.subject_mass)
+    if args.config is not None:
+        name += f"_{args.config.stem}"
+    start_from = None
+    if args.start_from is not None:
+        if not args.start_from.is_file():
+            raise UserError(f"--start-from: no such file {args.start_from}")
+        try:
+            start_from = np.array(json.loads(args.start_from.read_text())["xi_star"], float)
+        except (ValueError, KeyError, TypeError) as e:
+            raise UserError(f"--start-from {args.start_from}: not a stability result "
+                            f"({e})") from None
     if args.prior == "held" and config.prosthesis.reflected_inertia.prior == "last-stance":
         name += "_prior-held"
     print(f"stability of {name}: stride map on the start of ps, step {args.step:g}")
     try:
-        cert = certify(config, options)
+        cert = certify(config, options, start_from=start_from)
     except WalkerFell as e:  # no orbit to certify: the run or a stride of the map fell
         print(f"no certificate for {name}: {e}", file=sys.stderr)
         return 1
     result = {"case": name, "scenario": config.name, "controller": config.controller,
               "subject": ([args.subject_height, args.subject_mass]
                           if args.subject_height is not None else None),
-              "options": vars(options), **cert.as_dict()}
+              "options": vars(options), "command": " ".join(["drake-prosthesis", *sys.argv[1:]]),
+              **cert.as_dict()}
     write_json(args.out / f"{name}.json", result)
     plot_eigenvalues([result], args.out / f"{name}.png")
     print(format_table([result]), end="")
@@ -107,24 +131,43 @@ def _eig(result: dict) -> np.ndarray:
 
 
 def format_table(results: list[dict]) -> str:
-    head = ("| case | stride s (ps + pns) | residual ξ₀ → ξ* | Newton | |λ| largest three | "
-            "|λ_max| | strides to halve | measured ratio (6 strides) | within 20 % |\n"
+    head = ("| case | stride s (ps + pns) | residual ξ₀ → ξ* (step noise) | Newton | "
+            "\\|λ\\| largest three | \\|λ_max\\| | strides to halve (double) | "
+            "measured ratio | within 20 % |\n"
             "|---|---|---|---|---|---|---|---|---|\n")
     rows = []
     for r in results:
         lam = _eig(r)
         top = ", ".join(f"{abs(x):.3f}" for x in lam[:3])
         v = r.get("validation") or {}
-        measured = (f"{v['measured_ratio']:.3f} (fit {v['measured_ratio_fit']:.3f})"
-                    if "measured_ratio" in v else (f"fell: {v['fell']}" if v else "—"))
+        if "measured_ratio" in v:
+            measured = (f"{v['measured_ratio']:.3f} (fit {v['measured_ratio_fit']:.3f}, "
+                        f"{v.get('measured_strides', v.get('strides'))} strides)")
+            if v.get("fell"):
+                measured += (f"; base walked {v.get('base_strides_walked')}, perturbed "
+                             f"{v.get('perturbed_strides_walked')} strides, then fell")
+        else:
+            measured = f"fell: {v['fell']}" if v else "—"
         ok = ("yes" if v.get("within_20_percent") else "no") if "within_20_percent" in v else "—"
-        halve = r["strides_to_halve"]
+        if "within_20_percent" in v:
+            ok += f" ({100 * v['relative_error']:.1f} %)"
+        noise = (r.get("newton") or {}).get("jacobian_step_noise") or []
+        noise_s = f" ({noise[-1]:.2g})" if noise else ""
         rows.append(
             f"| {r['case']} | {r['stride_s']:.4f} ({r['step_s'][0]:.3f} + {r['step_s'][1]:.3f})"
-            f" | {r['residual0_scaled']:.2g} → {r['residual_scaled']:.2g} "
+            f" | {r['residual0_scaled']:.2g} → {r['residual_scaled']:.2g}{noise_s} "
             f"| {r['newton_iterations']} | {top} | {r['lambda_max']:.3f} "
-            f"| {'∞' if math.isinf(halve) else f'{halve:.2f}'} | {measured} | {ok} |")
+            f"| {_halve(r['lambda_max'])} | {measured} | {ok} |")
     return head + "\n".join(rows) + "\n"
+
+
+def _halve(lam: float) -> str:
+    """Strides to halve a perturbation (|λ| < 1), or to double it (|λ| > 1, in brackets)."""
+    if 0 < lam < 1:
+        return f"{math.log(0.5) / math.log(lam):.2f}"
+    if lam > 1:
+        return f"({math.log(2) / math.log(lam):.2f})"
+    return "∞"
 
 
 def plot_eigenvalues(results: list[dict], path: Path) -> None:
