@@ -358,4 +358,34 @@ def validate(P: ReturnMap, cert: Certificate, options: StabilityOptions) -> dict
         out["fall_deviation"] = reach
         out["predicted_base_strides_to_fall_deviation"] = float(
             math.log(reach / own["base"][0]) / math.log(predicted))
+        out["orbit"] = drift_from_orbit(P, cert, w, reach, 2 * n)
+    return out
+
+
+def drift_from_orbit(P: ReturnMap, cert: Certificate, w: np.ndarray, reach: float,
+                     strides: int) -> dict:
+    """An unstable fixed point's prediction of the run ``simulate`` makes (from the
+    gait's orbit, nothing restarted): its deviation from ξ* along the dominant
+    mode, d_k = |wᴴ(ξ_k − ξ*)|, per stride until it falls; the measured growth
+    per stride against |λ_max|, and the stride at which d_k reaches ``reach``
+    (the deviation at which another run, the check's perturbed one, fell) as
+    |λ_max| predicts it from d_1, against the stride the run falls in."""
+    q, v, _ = gait_initial_state(P.plant, P.built.gait)
+    P.start_state(q, v, None)
+    crossings, fell = [], None
+    for _ in range(strides):
+        try:
+            crossings.append(P.advance_strides(1)[0].xi)
+        except WalkerFell as e:
+            fell = str(e)
+            break
+    d = [float(abs(w @ (x - cert.xi_star))) for x in crossings]
+    lam = cert.lambda_max
+    out = {"modal_deviation_from_xi_star": d, "strides_walked": len(crossings),
+           "fell": fell}
+    if len(d) >= 2 and d[0] > 0:
+        out["measured_ratio"] = float((d[-1] / d[0]) ** (1.0 / (len(d) - 1)))
+        # stride index (1-based: crossing k is after k strides) where d reaches `reach`
+        out["predicted_stride_at_fall_deviation"] = float(
+            1 + math.log(reach / d[0]) / math.log(lam))
     return out

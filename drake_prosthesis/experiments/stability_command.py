@@ -158,7 +158,9 @@ def format_table(results: list[dict]) -> str:
             f" | {r['residual0_scaled']:.2g} → {r['residual_scaled']:.2g}{noise_s} "
             f"| {r['newton_iterations']} | {top} | {r['lambda_max']:.3f} "
             f"| {_halve(r['lambda_max'])} | {measured} | {ok} |")
-    return head + "\n".join(rows) + "\n"
+    commands = [f"- {r['case']}: `{r['command']}`" for r in results if r.get("command")]
+    tail = ("\nCommands:\n\n" + "\n".join(commands) + "\n") if commands else ""
+    return head + "\n".join(rows) + "\n" + tail
 
 
 def _halve(lam: float) -> str:
