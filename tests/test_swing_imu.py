@@ -175,3 +175,78 @@ def test_controller_swing_clf_qp_tick_is_the_qp_with_the_exact_force(sub_sim):
     assert np.all(np.abs(u_fl) < ctrl.u_max)          # the limits inactive
     assert out["u_s"] == pytest.approx(u_fl, rel=1e-4, abs=1e-3)
     assert out["d"].qp_solved == 1.0 and out["d"].delta < 1e-6
+
+
+def test_midpoint_swing_hold_extrapolates_the_law_torque_half_a_tick(sub_sim):
+    """``swing_hold: midpoint`` holds u_k + ½ (u_k − u_{k−1}) of the swing law's own
+    torques (the ZOH's half-tick delay removed to first order), not on a swing's first
+    two ticks (the first has no last torque; with ``swing_force: imu`` its base
+    acceleration reads zero, so the second does not extrapolate from it), and starts
+    again after a stance tick. The law's torques are those of ``swing_hold: tick``."""
+    from test_controller_units import Tick
+
+    from drake_prosthesis.models.names import PS
+
+    q, v, *_ = _swing_case(sub_sim, 1)
+    phases = [(0.10, 2.0), (0.25, 2.4), (0.45, 2.8), (0.60, 2.2)]
+    domains = [PNS, PNS, PNS, PNS, PS, PNS, PNS, PNS]
+    phases = [*phases, (0.0, 0.0), *phases[:3]]
+    runs = {}
+    for hold in ("tick", "midpoint"):
+        tick = Tick(sub_sim, swing="feedback-linearization", swing_force="exact",
+                    swing_hold=hold)
+        u = []
+        for k, (domain, phase) in enumerate(zip(domains, phases, strict=True)):
+            tick.set(q, v, domain, phase)
+            u.append(tick.run(k * tick.config.period_s)["u_s"][0])
+        runs[hold] = np.array(u)
+    law, held = runs["tick"], runs["midpoint"]
+    assert np.ptp(law[:4]) > 1.0                       # the torques differ tick to tick
+    swing_ticks = [0, 1, 2, 3, 5, 6, 7]
+    expected = law.copy()
+    for k in (2, 3, 7):                                # the third tick of a swing on
+        expected[k] = law[k] + 0.5 * (law[k] - law[k - 1])
+    assert held[swing_ticks] == pytest.approx(expected[swing_ticks], rel=1e-9, abs=1e-9)
+    assert held[4] == pytest.approx(law[4], abs=1e-9)  # stance: untouched
+
+
+@pytest.fixture(scope="module")
+def held_swing_walks():
+    """Six steps of paper-hardware (no IMU) with the swing feedback linearization and
+    the exact force, its torque held at the tick (the reference) and at the midpoint."""
+    runs = {}
+    for hold in ("tick", "midpoint"):
+        config = load_scenario("paper-hardware", steps=6)
+        config.prosthesis.swing, config.prosthesis.swing_force = (
+            "feedback-linearization", "exact")
+        config.prosthesis.swing_hold = hold
+        runs[hold] = simulate(config)
+    return runs
+
+
+def _strikes(logs):
+    """(knee at each prosthesis strike (deg), each swing's duration (s))."""
+    t, x, dom = logs["t"], logs["x"], np.round(logs["domain"][:, 0])
+    knee = list(logs["joint_names"]).index("prosthesis_knee")
+    strike = np.flatnonzero((dom[:-1] == PNS) & (dom[1:] != PNS))
+    toe_off = np.flatnonzero((dom[:-1] != PNS) & (dom[1:] == PNS))
+    durations = [t[s] - t[toe_off[toe_off < s][-1]] for s in strike]
+    return np.degrees(x[strike, knee]), np.array(durations)
+
+
+def test_midpoint_hold_lands_the_swing_on_the_design_and_keeps_the_pace(held_swing_walks):
+    """The default gait's swing foot reaches the ground grazing (0.4 mm above it over
+    the last 1.5 % of τ), so 0.1° of knee decides when it strikes. With the swing
+    torque held at the tick the knee lags (too flexed) at the end of the swing, the
+    foot strikes early at τ ≈ 0.98 with the knee at 1.6-1.9° instead of the design's
+    3.3-3.9°, and each swing is slower than the last (0.474 → 0.558 s over 3 swings).
+    Held at the midpoint the knee strikes at 3.4-3.6° and the pace holds (0.482 →
+    0.476 s) — measured in docs/swing.md; the thresholds sit between the two."""
+    for hold, run in held_swing_walks.items():
+        assert run.summary["steps_completed"] == 6, hold
+    knee, durations = _strikes(held_swing_walks["midpoint"].logs)
+    assert len(knee) >= 3
+    assert np.all(knee > 2.9)
+    assert durations[-1] < 1.03 * durations[0]
+    knee_tick, durations_tick = _strikes(held_swing_walks["tick"].logs)
+    assert np.all(knee_tick < 2.5) and durations_tick[-1] > 1.1 * durations_tick[0]

@@ -60,6 +60,7 @@ from drake_prosthesis.control.joint_laws import (
 from drake_prosthesis.control.reflected_inertia import ReflectedInertiaConfig
 from drake_prosthesis.control.res_clf import RESCLF
 from drake_prosthesis.control.swing_clf_qp import SwingCLFQP, swing_torque_given_base
+from drake_prosthesis.control.swing_hold import SWING_HOLDS, held_swing_torque
 from drake_prosthesis.gait.gait_file import Gait
 from drake_prosthesis.gait.outputs import output_terms
 from drake_prosthesis.hardware.faults import FaultConfig, InjectedSoftwareFault
@@ -117,10 +118,12 @@ UNMEASURED_FLAGS = ("sensor_invalid", "missed_tick")
 #: ticks in a row with a non-finite measurement, the domain of the last tick
 #: (−1 before the first), and for the "last-stance" prior whether one is
 #: held and whether this stance's has been taken; the impedance FSM's phase
-#: (``impedance.Phase``, −1 before the first tick) and when it was entered (s).
+#: (``impedance.Phase``, −1 before the first tick) and when it was entered (s);
+#: the ticks in a row up to the last that ran a model-based swing law (the last one's
+#: torque held in ``swing_u``).
 TickMemory = namedview("TickMemory", ["invalid_ticks", "previous_domain", "prior_held",
                                       "prior_captured", "impedance_phase",
-                                      "impedance_entered_s"])
+                                      "impedance_entered_s", "swing_law_ticks"])
 
 
 def diagnostics_fields() -> tuple[str, ...]:
@@ -135,8 +138,9 @@ def diagnostic(rows: np.ndarray, name: str) -> np.ndarray:
 
 @dc.dataclass
 class Held:
-    """What a tick leaves held until the next: the five outputs, the memory and
-    the stance prior (``ReflectedInertiaConfig.prior``: "last-stance")."""
+    """What a tick leaves held until the next: the five outputs, the memory, the
+    stance prior (``ReflectedInertiaConfig.prior``: "last-stance") and the model-based
+    swing law's own torque of the tick (``swing_hold``: "midpoint")."""
 
     u: np.ndarray
     JtL: np.ndarray
@@ -145,6 +149,7 @@ class Held:
     diag: np.ndarray
     memory: np.ndarray
     prior: np.ndarray
+    swing_u: np.ndarray
 
 
 @dc.dataclass
@@ -205,6 +210,10 @@ class ProsthesisControlConfig:
     swing_kd: float = 40.0
     #: The swing ID-CLF-QP's RES-CLF ε (``swing: clf-qp``); 0 = the stance's ``epsilon``.
     swing_epsilon: float = 0.0
+    #: The torque a model-based swing law (``MODEL_SWING_LAWS``) holds over a tick
+    #: (``swing_hold.SWING_HOLDS``): "tick" (its torque at the tick, the reference)
+    #: or "midpoint" (extrapolated to the middle of the hold from the last tick's).
+    swing_hold: str = "tick"
     #: Force estimator average length N (eq. 12).
     estimator_n: int = 1
     #: On a measurement that is not finite, hold the last torque this long
@@ -218,7 +227,8 @@ class ProsthesisControlConfig:
 
     def validate(self, path: str) -> None:
         for name, valid in (("stance", STANCE_LAWS), ("swing", SWING_LAWS),
-                            ("swing_force", SWING_FORCES), ("qp_backend", QP_BACKENDS)):
+                            ("swing_force", SWING_FORCES), ("qp_backend", QP_BACKENDS),
+                            ("swing_hold", SWING_HOLDS)):
             if getattr(self, name) not in valid:
                 raise UserError(f"unknown {path}{name} '{getattr(self, name)}' "
                                 f"(valid: {', '.join(valid)})")
@@ -340,7 +350,7 @@ class ProsthesisController(LeafSystem):
         memory.previous_domain = -1.0
         memory.impedance_phase = UNSET
         sizes = {"u": self.nu, "JtL": self.nv, "F": self.nv, "Fs": self.nv,
-                 "diag": self._n_diag, "prior": self.nv}
+                 "diag": self._n_diag, "prior": self.nv, "swing_u": self.nu}
         self._groups = {key: self.DeclareDiscreteState(n) for key, n in sizes.items()}
         self._groups["memory"] = self.DeclareDiscreteState(memory[:])
         self.DeclarePeriodicDiscreteUpdateEvent(self.config.period_s, 0.0, self._update)
@@ -412,6 +422,15 @@ class ProsthesisController(LeafSystem):
                 memory.prior_held = memory.prior_captured = 1.0
         else:
             cmd = self._swing(context, q, v, d)
+        swing_u = held.swing_u
+        if domain != PS and self.config.swing in MODEL_SWING_LAWS and not d.fallback:
+            # The law's own torque, held as swing_hold says. Not extrapolated from a
+            # swing's first tick: its base acceleration (swing_force: imu) reads zero.
+            swing_u = cmd.u.copy()
+            cmd = dc.replace(cmd, u=held_swing_torque(
+                cmd.u, held.swing_u if old.swing_law_ticks >= 2 else None,
+                self.config.swing_hold))
+            memory.swing_law_ticks = old.swing_law_ticks + 1
         u = cmd.u
         d.u_raw = u[0]
         if not np.all(np.isfinite(u)):
@@ -419,7 +438,7 @@ class ProsthesisController(LeafSystem):
         u = saturate(u, self.u_max)
         d.u = u[0]
         socket = cmd.force if cmd.socket is None else cmd.socket
-        return Held(u, cmd.JtL, cmd.force, socket, d[:], memory[:], prior)
+        return Held(u, cmd.JtL, cmd.force, socket, d[:], memory[:], prior, swing_u)
 
     def _invalid_measurement(self, held: Held, domain: int) -> Held:
         """A NaN reading: hold the last torque for ``fault_hold_s``, then zero torque.
@@ -429,6 +448,7 @@ class ProsthesisController(LeafSystem):
         """
         memory = TickMemory(held.memory.copy())
         memory.invalid_ticks += 1
+        memory.swing_law_ticks = 0.0  # no swing law ran: nothing to extrapolate from
         hold = memory.invalid_ticks * self.config.period_s <= self.config.fault_hold_s + 1e-12
         u = held.u if hold else np.zeros(self.nu)
         d = Diagnostics(np.zeros(self._n_diag))
@@ -436,7 +456,7 @@ class ProsthesisController(LeafSystem):
         d.domain, d.sensor_invalid, d.u, d.u_raw = domain, 1.0, u[0], u[0]
         d.impedance_phase = memory.impedance_phase
         d.torque_held, d.torque_zeroed = float(hold), float(not hold)
-        return Held(u, held.JtL, held.F, held.Fs, d[:], memory[:], held.prior)
+        return Held(u, held.JtL, held.F, held.Fs, d[:], memory[:], held.prior, held.swing_u)
 
     def _missed_tick(self, held: Held) -> Held:
         """The controller did not run: every output holds; only the flags change."""
@@ -445,7 +465,9 @@ class ProsthesisController(LeafSystem):
                      "torque_held", "torque_zeroed"):
             setattr(d, flag, 0.0)
         d.missed_tick = 1.0
-        return dc.replace(held, diag=d[:])
+        memory = TickMemory(held.memory.copy())
+        memory.swing_law_ticks = 0.0  # the last law torque is two ticks old now
+        return dc.replace(held, diag=d[:], memory=memory[:])
 
     def _force(self, context, q, v, which: str) -> np.ndarray:
         if which == "exact":

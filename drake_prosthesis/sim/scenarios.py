@@ -139,7 +139,10 @@ def _paper_hardware() -> ScenarioConfig:
     held at 1 kHz (its default); the default controller is id-clf-qp-fest-ri
     with the human lumped at the socket in its mid-stance posture (the
     ``lumped`` form), which solves the QP on the ticks after an impact with
-    the last stance's first residual (``prior: last-stance``)."""
+    the last stance's first residual (``prior: last-stance``). A model-based
+    swing law (``swing: feedback-linearization | clf-qp``) holds its torque
+    extrapolated to the middle of the 5 ms hold (``swing_hold: midpoint``,
+    ``control.swing_hold``): held at the tick it strikes early and slows the gait."""
     config = _paper_sim()
     config.name = "paper-hardware"
     config.log_period_s = 2e-3
@@ -147,6 +150,7 @@ def _paper_hardware() -> ScenarioConfig:
     config.prosthesis = ProsthesisConfig(stance="id-clf-qp-fest-ri", rate_hz=200.0,
                                          estimator_n=10, swing="pd",
                                          swing_force="none", sensors="hardware",
+                                         swing_hold="midpoint",
                                          hardware=HardwareConfig(velocity="drive"),
                                          reflected_inertia=ReflectedInertiaConfig(
                                              form="lumped", prior="last-stance"))
