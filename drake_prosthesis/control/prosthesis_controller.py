@@ -60,7 +60,11 @@ from drake_prosthesis.control.joint_laws import (
 from drake_prosthesis.control.reflected_inertia import ReflectedInertiaConfig
 from drake_prosthesis.control.res_clf import RESCLF
 from drake_prosthesis.control.swing_clf_qp import SwingCLFQP, swing_torque_given_base
-from drake_prosthesis.control.swing_hold import SWING_HOLDS, held_swing_torque
+from drake_prosthesis.control.swing_hold import (
+    SWING_HOLDS,
+    held_swing_torque,
+    offset_swing_knee_end,
+)
 from drake_prosthesis.gait.gait_file import Gait
 from drake_prosthesis.gait.outputs import output_terms
 from drake_prosthesis.hardware.faults import FaultConfig, InjectedSoftwareFault
@@ -214,6 +218,10 @@ class ProsthesisControlConfig:
     #: (``swing_hold.SWING_HOLDS``): "tick" (its torque at the tick, the reference)
     #: or "midpoint" (extrapolated to the middle of the hold from the last tick's).
     swing_hold: str = "tick"
+    #: A model-based swing law's knee offset at the strike (deg), blended in over late
+    #: swing (``swing_hold.offset_swing_knee_end``); negative extends the knee and lifts
+    #: the foot against the default gait's grazing strike. 0 = the gait as designed.
+    swing_knee_end_offset_deg: float = 0.0
     #: Force estimator average length N (eq. 12).
     estimator_n: int = 1
     #: On a measurement that is not finite, hold the last torque this long
@@ -238,6 +246,10 @@ class ProsthesisControlConfig:
         if not 0 <= self.swing_epsilon < 1:
             raise UserError(f"{path}swing_epsilon must lie in [0, 1) (0: epsilon), "
                             f"got {self.swing_epsilon}")
+        if not (math.isfinite(self.swing_knee_end_offset_deg)
+                and abs(self.swing_knee_end_offset_deg) <= 10.0):
+            raise UserError(f"{path}swing_knee_end_offset_deg must be a number in [-10, 10], "
+                            f"got {self.swing_knee_end_offset_deg}")
         if self.estimator_n < 1:
             raise UserError(f"{path}estimator_n must be >= 1, got {self.estimator_n}")
         if len(self.clf_q_diag) != 2 or min(self.clf_q_diag) <= 0:
@@ -298,6 +310,9 @@ class ProsthesisController(LeafSystem):
         self.faults = faults or FaultConfig()
         self.gait_ps = gait.domain("ps").prosthesis_part()
         self.gait_pns = gait.domain("pns").prosthesis_part()
+        if config.swing in MODEL_SWING_LAWS:
+            self.gait_pns = offset_swing_knee_end(
+                self.gait_pns, math.radians(config.swing_knee_end_offset_deg))
         self.u_max = np.asarray(u_max, float)
         self.force_source = force_source(config)
         self.joints = self.gait_ps.outputs

@@ -27,7 +27,11 @@ starts behind its θ⁺ (τ ≈ −0.008), and the gait slows stride after strid
 
 from __future__ import annotations
 
+import dataclasses as dc
+
 import numpy as np
+
+from drake_prosthesis.gait.gait_file import DomainGait
 
 #: The torques a held swing law can hold (see the module docstring).
 SWING_HOLDS = ("tick", "midpoint")
@@ -43,3 +47,20 @@ def held_swing_torque(u_now: np.ndarray, u_last: np.ndarray | None, hold: str) -
     if hold == "tick" or u_last is None:
         return u_now
     return u_now + 0.5 * (u_now - np.asarray(u_last, dtype=float))
+
+
+def offset_swing_knee_end(gait: DomainGait, offset_rad: float) -> DomainGait:
+    """The swing gait with the knee's last two Bézier coefficients moved by
+    ``offset_rad``: y_d + δ (b_{M−1} + b_M)(τ) = y_d + δ τ^{M−1} (M − (M − 1) τ), zero
+    with zero slope through early swing (3.5 % of δ at τ = 0.5, 50 % at 0.8), δ at the
+    strike, the strike's knee rate unchanged. Negative δ extends the knee in late
+    swing: with the shank ahead of vertical there, that lifts the foot (≈ 0.16 m/rad on
+    the default gait), a clearance against the grazing strike
+    (``swing_knee_end_offset_deg``; 0 = the gait as designed, the reference)."""
+    if offset_rad == 0.0 or "prosthesis_knee" not in gait.outputs:
+        return gait
+    rows = [list(r) for r in gait.bezier]
+    knee = rows[gait.outputs.index("prosthesis_knee")]
+    knee[-2] += offset_rad
+    knee[-1] += offset_rad
+    return dc.replace(gait, bezier=rows)
