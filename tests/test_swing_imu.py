@@ -212,11 +212,11 @@ def test_midpoint_swing_hold_extrapolates_the_law_torque_half_a_tick(sub_sim):
 
 @pytest.fixture(scope="module")
 def held_swing_walks():
-    """Six steps of paper-hardware (no IMU) with the swing feedback linearization and
+    """Eight steps of paper-hardware (no IMU) with the swing feedback linearization and
     the exact force, its torque held at the tick (the reference) and at the midpoint."""
     runs = {}
     for hold in ("tick", "midpoint"):
-        config = load_scenario("paper-hardware", steps=6)
+        config = load_scenario("paper-hardware", steps=8)
         config.prosthesis.swing, config.prosthesis.swing_force = (
             "feedback-linearization", "exact")
         config.prosthesis.swing_hold = hold
@@ -238,12 +238,12 @@ def test_midpoint_hold_lands_the_swing_on_the_design_and_keeps_the_pace(held_swi
     """The default gait's swing foot reaches the ground grazing (0.4 mm above it over
     the last 1.5 % of τ), so 0.1° of knee decides when it strikes. With the swing
     torque held at the tick the knee lags (too flexed) at the end of the swing, the
-    foot strikes early at τ ≈ 0.98 with the knee at 1.6-1.9° instead of the design's
+    foot strikes early at τ ≈ 0.98 with the knee at 1.8-2.0° instead of the design's
     3.3-3.9°, and each swing is slower than the last (0.474 → 0.558 s over 3 swings).
-    Held at the midpoint the knee strikes at 3.4-3.6° and the pace holds (0.482 →
+    Held at the midpoint the knee strikes at 3.4-4.0° and the pace holds (0.480 →
     0.476 s) — measured in docs/swing.md; the thresholds sit between the two."""
     for hold, run in held_swing_walks.items():
-        assert run.summary["steps_completed"] == 6, hold
+        assert run.summary["steps_completed"] == 8, hold
     knee, durations = _strikes(held_swing_walks["midpoint"].logs)
     assert len(knee) >= 3
     assert np.all(knee > 2.9)
