@@ -62,6 +62,11 @@ from drake_prosthesis.control.joint_laws import (
 from drake_prosthesis.control.reflected_inertia import ReflectedInertiaConfig
 from drake_prosthesis.control.res_clf import RESCLF
 from drake_prosthesis.control.swing_clf_qp import SwingCLFQP, swing_torque_given_base
+from drake_prosthesis.control.swing_hold import (
+    SWING_HOLDS,
+    held_swing_torque,
+    offset_swing_knee_end,
+)
 from drake_prosthesis.gait.gait_file import Gait
 from drake_prosthesis.gait.outputs import output_terms
 from drake_prosthesis.hardware.faults import FaultConfig, InjectedSoftwareFault
@@ -125,10 +130,12 @@ UNMEASURED_FLAGS = ("sensor_invalid", "missed_tick")
 #: ticks in a row with a non-finite measurement, the domain of the last tick
 #: (−1 before the first), and for the "last-stance" prior whether one is
 #: held and whether this stance's has been taken; the impedance FSM's phase
-#: (``impedance.Phase``, −1 before the first tick) and when it was entered (s).
+#: (``impedance.Phase``, −1 before the first tick) and when it was entered (s);
+#: the ticks in a row up to the last that ran a model-based swing law (the last one's
+#: torque held in ``swing_u``).
 TickMemory = namedview("TickMemory", ["invalid_ticks", "previous_domain", "prior_held",
                                       "prior_captured", "impedance_phase",
-                                      "impedance_entered_s"])
+                                      "impedance_entered_s", "swing_law_ticks"])
 
 
 def diagnostics_fields() -> tuple[str, ...]:
@@ -143,8 +150,9 @@ def diagnostic(rows: np.ndarray, name: str) -> np.ndarray:
 
 @dc.dataclass
 class Held:
-    """What a tick leaves held until the next: the five outputs, the memory and
-    the stance prior (``ReflectedInertiaConfig.prior``: "last-stance")."""
+    """What a tick leaves held until the next: the five outputs, the memory, the
+    stance prior (``ReflectedInertiaConfig.prior``: "last-stance") and the model-based
+    swing law's own torque of the tick (``swing_hold``: "midpoint")."""
 
     u: np.ndarray
     JtL: np.ndarray
@@ -153,6 +161,7 @@ class Held:
     diag: np.ndarray
     memory: np.ndarray
     prior: np.ndarray
+    swing_u: np.ndarray
 
 
 @dc.dataclass
@@ -213,6 +222,14 @@ class ProsthesisControlConfig:
     swing_kd: float = 40.0
     #: The swing ID-CLF-QP's RES-CLF ε (``swing: clf-qp``); 0 = the stance's ``epsilon``.
     swing_epsilon: float = 0.0
+    #: The torque a model-based swing law (``MODEL_SWING_LAWS``) holds over a tick
+    #: (``swing_hold.SWING_HOLDS``): "tick" (its torque at the tick, the reference)
+    #: or "midpoint" (extrapolated to the middle of the hold from the last tick's).
+    swing_hold: str = "tick"
+    #: A model-based swing law's knee offset at the strike (deg), blended in over late
+    #: swing (``swing_hold.offset_swing_knee_end``); negative extends the knee and lifts
+    #: the foot against the default gait's grazing strike. 0 = the gait as designed.
+    swing_knee_end_offset_deg: float = 0.0
     #: Force estimator average length N (eq. 12).
     estimator_n: int = 1
     #: On a measurement that is not finite, hold the last torque this long
@@ -226,7 +243,8 @@ class ProsthesisControlConfig:
 
     def validate(self, path: str) -> None:
         for name, valid in (("stance", STANCE_LAWS), ("swing", SWING_LAWS),
-                            ("swing_force", SWING_FORCES), ("qp_backend", QP_BACKENDS)):
+                            ("swing_force", SWING_FORCES), ("qp_backend", QP_BACKENDS),
+                            ("swing_hold", SWING_HOLDS)):
             if getattr(self, name) not in valid:
                 raise UserError(f"unknown {path}{name} '{getattr(self, name)}' "
                                 f"(valid: {', '.join(valid)})")
@@ -236,6 +254,10 @@ class ProsthesisControlConfig:
         if not 0 <= self.swing_epsilon < 1:
             raise UserError(f"{path}swing_epsilon must lie in [0, 1) (0: epsilon), "
                             f"got {self.swing_epsilon}")
+        if not (math.isfinite(self.swing_knee_end_offset_deg)
+                and abs(self.swing_knee_end_offset_deg) <= 10.0):
+            raise UserError(f"{path}swing_knee_end_offset_deg must be a number in [-10, 10], "
+                            f"got {self.swing_knee_end_offset_deg}")
         if self.estimator_n < 1:
             raise UserError(f"{path}estimator_n must be >= 1, got {self.estimator_n}")
         if len(self.clf_q_diag) != 2 or min(self.clf_q_diag) <= 0:
@@ -296,6 +318,9 @@ class ProsthesisController(LeafSystem):
         self.faults = faults or FaultConfig()
         self.gait_ps = gait.domain("ps").prosthesis_part()
         self.gait_pns = gait.domain("pns").prosthesis_part()
+        if config.swing in MODEL_SWING_LAWS:
+            self.gait_pns = offset_swing_knee_end(
+                self.gait_pns, math.radians(config.swing_knee_end_offset_deg))
         self.u_max = np.asarray(u_max, float)
         self.force_source = force_source(config)
         self.joints = self.gait_ps.outputs
@@ -350,7 +375,7 @@ class ProsthesisController(LeafSystem):
         memory.previous_domain = -1.0
         memory.impedance_phase = UNSET
         sizes = {"u": self.nu, "JtL": self.nv, "F": self.nv, "Fs": self.nv,
-                 "diag": self._n_diag, "prior": self.nv}
+                 "diag": self._n_diag, "prior": self.nv, "swing_u": self.nu}
         self._groups = {key: self.DeclareDiscreteState(n) for key, n in sizes.items()}
         self._groups["memory"] = self.DeclareDiscreteState(memory[:])
         self.DeclarePeriodicDiscreteUpdateEvent(self.config.period_s, 0.0, self._update)
@@ -422,6 +447,15 @@ class ProsthesisController(LeafSystem):
                 memory.prior_held = memory.prior_captured = 1.0
         else:
             cmd = self._swing(context, q, v, d)
+        swing_u = held.swing_u
+        if domain != PS and self.config.swing in MODEL_SWING_LAWS and not d.fallback:
+            # The law's own torque, held as swing_hold says. Not extrapolated from a
+            # swing's first tick: its base acceleration (swing_force: imu) reads zero.
+            swing_u = cmd.u.copy()
+            cmd = dc.replace(cmd, u=held_swing_torque(
+                cmd.u, held.swing_u if old.swing_law_ticks >= 2 else None,
+                self.config.swing_hold))
+            memory.swing_law_ticks = old.swing_law_ticks + 1
         u = cmd.u
         d.u_raw = u[0]
         if not np.all(np.isfinite(u)):
@@ -429,7 +463,7 @@ class ProsthesisController(LeafSystem):
         u = saturate(u, self.u_max)
         d.u = u[0]
         socket = cmd.force if cmd.socket is None else cmd.socket
-        return Held(u, cmd.JtL, cmd.force, socket, d[:], memory[:], prior)
+        return Held(u, cmd.JtL, cmd.force, socket, d[:], memory[:], prior, swing_u)
 
     def _invalid_measurement(self, held: Held, domain: int) -> Held:
         """A NaN reading: hold the last torque for ``fault_hold_s``, then zero torque.
@@ -439,6 +473,7 @@ class ProsthesisController(LeafSystem):
         """
         memory = TickMemory(held.memory.copy())
         memory.invalid_ticks += 1
+        memory.swing_law_ticks = 0.0  # no swing law ran: nothing to extrapolate from
         hold = memory.invalid_ticks * self.config.period_s <= self.config.fault_hold_s + 1e-12
         u = held.u if hold else np.zeros(self.nu)
         d = Diagnostics(np.zeros(self._n_diag))
@@ -446,7 +481,7 @@ class ProsthesisController(LeafSystem):
         d.domain, d.sensor_invalid, d.u, d.u_raw = domain, 1.0, u[0], u[0]
         d.impedance_phase = memory.impedance_phase
         d.torque_held, d.torque_zeroed = float(hold), float(not hold)
-        return Held(u, held.JtL, held.F, held.Fs, d[:], memory[:], held.prior)
+        return Held(u, held.JtL, held.F, held.Fs, d[:], memory[:], held.prior, held.swing_u)
 
     def _missed_tick(self, held: Held) -> Held:
         """The controller did not run: every output holds; only the flags change."""
@@ -455,7 +490,9 @@ class ProsthesisController(LeafSystem):
                      "torque_held", "torque_zeroed"):
             setattr(d, flag, 0.0)
         d.missed_tick = 1.0
-        return dc.replace(held, diag=d[:])
+        memory = TickMemory(held.memory.copy())
+        memory.swing_law_ticks = 0.0  # the last law torque is two ticks old now
+        return dc.replace(held, diag=d[:], memory=memory[:])
 
     def _force(self, context, q, v, which: str) -> np.ndarray:
         if which == "exact":
