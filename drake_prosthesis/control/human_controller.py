@@ -17,6 +17,18 @@ or held at ``rate_hz``, and optionally with a neuromuscular delay
 ``delay_s`` on what it sees (x, u_s, domain): the law at t acts on the
 sample of t − delay_s (a whole number of its periods; reflex models use
 about 5-20 ms one-way, e.g. Geyer & Herr 2010, Thatte & Geyer 2016).
+
+Its socket model (``socket``, issue 18): ``rigid`` (the default, the paper's) is
+the law above with the interface held rigid in its model, evaluated at the state it
+sees, which includes its residual limb's motion in the socket when the plant's socket
+is compliant. ``felt-force`` drops the interface rows from its model and feeds the
+socket wrench it feels forward instead (the ``F_f`` input, a generalized force on q_f):
+
+    q̈ = M₁ (B u − H + S_fᵀ F_f) − M₂ J̇_h q̇,   J_h the stance foot alone,
+
+the compensation a human with a socket it can feel has (pressure on the residuum, the
+limb moving in the liner). With a compliant plant it is the plant's own dynamics at the
+felt force; it needs a compliant socket (in a rigid one F_f depends on u_r).
 """
 
 
@@ -33,9 +45,12 @@ from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.gait.gait_file import Gait
 from drake_prosthesis.gait.outputs import OutputTerms, output_terms
 from drake_prosthesis.models.names import DOMAINS
-from drake_prosthesis.plant.constraints import HolonomicConstraint
-from drake_prosthesis.plant.dynamics import affine_in_torque
+from drake_prosthesis.plant.constraints import HolonomicConstraint, InterfaceConstraint, stack
+from drake_prosthesis.plant.dynamics import affine_in_torque, solve_kkt
 from drake_prosthesis.plant.planar_model import PlanarModel
+
+#: ``HumanControlConfig.socket``: how the human's model treats the socket.
+HUMAN_SOCKET_MODELS = ("rigid", "felt-force")
 
 
 @dc.dataclass
@@ -50,8 +65,14 @@ class HumanControlConfig:
     #: Neuromuscular delay (s) on what the human sees; needs ``rate_hz`` > 0 (the
     #: delay line samples at that rate) and is rounded to whole periods.
     delay_s: float = 0.0
+    #: The human's socket model: "rigid" (the interface a constraint, the paper's) or
+    #: "felt-force" (the socket wrench it feels fed forward; a compliant plant socket).
+    socket: str = "rigid"
 
     def validate(self, path: str) -> None:
+        if self.socket not in HUMAN_SOCKET_MODELS:
+            raise UserError(f"{path}socket must be one of {', '.join(HUMAN_SOCKET_MODELS)}, "
+                            f"not '{self.socket}'")
         if self.rate_hz < 0:
             raise UserError(f"{path}rate_hz must be >= 0 (0 = continuous)")
         if not (self.delay_s >= 0 and math.isfinite(self.delay_s)):
@@ -72,6 +93,8 @@ class HumanControlConfig:
         text = f"held at {self.rate_hz:g} Hz"
         if self.delay_s > 0:
             text += f", {self.delay_samples / self.rate_hz * 1e3:g} ms delay"
+        if self.socket != "rigid":
+            text += f", socket model: {self.socket}"
         return text
 
 
@@ -97,6 +120,12 @@ class HumanController(LeafSystem):
         self.x_port = self.DeclareVectorInputPort("x", self.model.nq + self.model.nv)
         self.u_s_port = self.DeclareVectorInputPort("u_s", len(self._s))
         self.domain_port = self.DeclareVectorInputPort("domain", 1)
+        self._felt = config.socket == "felt-force"
+        if self._felt:   # its model: the stance foot alone, the felt socket wrench on q_f
+            self.F_f_port = self.DeclareVectorInputPort("F_f", 3)
+            self.constraints = {d: [c for c in cs if not isinstance(c, InterfaceConstraint)]
+                                for d, cs in self.constraints.items()}
+            self._q_f_v = model.coordinate_indices(InterfaceConstraint().joints)[1]
         n_r, n_out = len(self._r), len(self.gaits[0].outputs)
         if config.rate_hz > 0:
             # Held: state [u_r | y], updated periodically; the delay line of what
@@ -122,16 +151,28 @@ class HumanController(LeafSystem):
         self.DeclareVectorOutputPort("y", n_out, lambda c, o: o.SetFromVector(law(c)[1]),
                                      prerequisites)
 
-    def torque(self, q: np.ndarray, v: np.ndarray, u_s: np.ndarray, domain: int
-               ) -> tuple[np.ndarray, np.ndarray]:
-        """u_r and the output errors y of the human's outputs."""
+    def torque(self, q: np.ndarray, v: np.ndarray, u_s: np.ndarray, domain: int,
+               F_f: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """u_r and the output errors y of the human's outputs (``F_f``: the felt socket
+        wrench, for the ``felt-force`` model)."""
         out = output_terms(self.model, q, v, self.gaits[domain])
         r = affine_in_torque(self.model, self.constraints[domain], q, v)
         qdd_per_u_r = r.A[:, self._r]
         qdd_drift = r.A[:, self._s] @ u_s + r.a
+        if self._felt:
+            qdd_drift = qdd_drift + self._felt_response(q, v, domain, F_f)
         nu = self.output_acceleration(out)
         A = out.J @ qdd_per_u_r
         return np.linalg.solve(A, nu - out.J @ qdd_drift - out.Jdot_v), out.y
+
+    def _felt_response(self, q: np.ndarray, v: np.ndarray, domain: int,
+                       F_f: np.ndarray) -> np.ndarray:
+        """q̈ from the felt socket wrench as a generalized force on q_f (eq. 1-2 with the
+        stance foot alone): [D −J_hᵀ; J_h 0][q̈; λ] = [S_fᵀ F_f; 0]."""
+        tau = np.zeros(self.model.nv)
+        tau[self._q_f_v] = F_f
+        c = stack(self.model, self.constraints[domain], q, v)
+        return solve_kkt(self.model.mass_matrix(q), c.J, tau, np.zeros(c.J.shape[0]))[0]
 
     def torque_response(self, q: np.ndarray, v: np.ndarray, domain: int
                         ) -> tuple[np.ndarray, np.ndarray]:
@@ -153,7 +194,8 @@ class HumanController(LeafSystem):
         x = self.x_port.Eval(context)
         nq = self.model.nq
         domain = int(round(self.domain_port.Eval(context)[0]))
-        return self.torque(x[:nq], x[nq:], self.u_s_port.Eval(context), domain)
+        F_f = self.F_f_port.Eval(context) if self._felt else None
+        return self.torque(x[:nq], x[nq:], self.u_s_port.Eval(context), domain, F_f)
 
     def _update(self, context, state) -> None:
         """The law on the sample seen ``delay_samples`` periods ago (this one without
@@ -162,7 +204,8 @@ class HumanController(LeafSystem):
         nq, t = self.model.nq, context.get_time()
         x = self.x_port.Eval(context)
         sample = (t, x[:nq].copy(), x[nq:].copy(), self.u_s_port.Eval(context).copy(),
-                  int(round(self.domain_port.Eval(context)[0])))
+                  int(round(self.domain_port.Eval(context)[0])),
+                  self.F_f_port.Eval(context).copy() if self._felt else None)
         seen = collections.deque(context.get_abstract_state(int(self._seen)).get_value(),
                                  maxlen=self.config.delay_samples + 1)
         if seen and seen[-1][0] == t:

@@ -21,6 +21,15 @@ Events, in the style of Drake's ``examples/compass_gait``:
 * **fall** — a witness on the lowest of the hip, the shoulder and the knees
   (hip or torso too low, or a knee on the ground); its reset raises the fall
   flag, which the simulation loop turns into a clean stop.
+
+``PlantConfig.socket`` (``plant.socket``, issue 18): ``kind: rigid`` is the paper's
+interface constraint above; ``kind: compliant`` removes the interface rows from the
+plant's KKT system and its impact map and puts the spring-damper generalized force of
+``plant.socket`` (stiffness, damping, travel limits with stiff end stops) on q_f
+instead; ``F_f`` is then that force (same sign and frame). The Drake fast path welds
+the interface, so a compliant socket always runs the ``reference`` KKT path
+(``HumanProsthesisPlant.dynamics_path`` says which ran). The controllers keep the
+rigid-socket model: ``constraints_per_domain`` is the rigid interface and the foot.
 """
 
 
@@ -46,6 +55,7 @@ from drake_prosthesis.plant.constraints import InterfaceConstraint, PointContact
 from drake_prosthesis.plant.dynamics import ConstrainedSolution, solve_constrained
 from drake_prosthesis.plant.impact_map import impact_map
 from drake_prosthesis.plant.planar_model import PlanarModel
+from drake_prosthesis.plant.socket import SocketConfig, SocketSpring
 from drake_prosthesis.plant.stance_pinned import PinnedSolution, StancePinnedDynamics
 
 HybridState = namedview("HybridState", ["domain", "stance_x", "stance_z", "steps", "fell",
@@ -76,6 +86,9 @@ class PlantConfig:
     #: How eq. 1-3 are solved: "drake" (Drake's C++ on the stance-pinned chain) or
     #: "reference" (the KKT system assembled in Python); the same physics.
     dynamics: str = "drake"
+    #: The socket: rigid (the paper's q_f = 0) or a compliant spring-damper (issue 18;
+    #: ``plant.socket.kind``; a compliant socket runs the ``reference`` dynamics).
+    socket: SocketConfig = dc.field(default_factory=SocketConfig)
 
     def validate(self, path: str) -> None:
         if self.dynamics not in DYNAMICS:
@@ -125,15 +138,28 @@ class HumanProsthesisPlant(LeafSystem):
             ValueProducer(allocate=lambda: AbstractValue.Make(None),
                           calc=self._calc_multipliers),
             {self._solution.ticket()})
+        self.socket = (SocketSpring(self.config.socket) if self.config.socket.compliant
+                       else None)
+        self._q_f, self._v_f = (np.array(i, dtype=int) for i in
+                                model.coordinate_indices(InterfaceConstraint().joints))
+        #: "drake" or "reference": the path eq. 1-3 are solved by (a compliant socket
+        #: has no weld for the Drake chain: always the reference KKT system).
+        self.dynamics_path = ("reference" if self.socket is not None
+                              else self.config.dynamics)
         self._pinned = ({d: StancePinnedDynamics(model, self.feet[d]) for d in (PS, PNS)}
-                        if self.config.dynamics == "drake" else {})
+                        if self.dynamics_path == "drake" else {})
 
         xc_only = {self.xc_ticket()}
         self.DeclareVectorOutputPort("x", model.nq + model.nv, self._output_x, xc_only)
         self.DeclareVectorOutputPort("q", model.nq, self._output_q, xc_only)
         self.DeclareVectorOutputPort("domain", 1, self._output_domain, {self.xd_ticket()})
         self.DeclareVectorOutputPort("steps", 1, self._output_steps, {self.xd_ticket()})
-        self.DeclareVectorOutputPort("F_f", 3, self._output_F_f)
+        # A compliant socket's F_f is the spring-damper's, a function of the state alone
+        # (no feedthrough from the torques: a human may feel it without a loop).
+        if self.socket is not None:
+            self.DeclareVectorOutputPort("F_f", 3, self._output_F_f, xc_only)
+        else:
+            self.DeclareVectorOutputPort("F_f", 3, self._output_F_f)
         self.DeclareVectorOutputPort("lambda_g", 2, self._output_lambda_g)
         self.DeclareVectorOutputPort("constraint_residual", 2, self._output_residual)
 
@@ -163,14 +189,22 @@ class HumanProsthesisPlant(LeafSystem):
         return self.torque_vector(self.u_r_port.Eval(context), self.u_s_port.Eval(context))
 
     def constraints(self, domain: int, anchor) -> list:
-        """The holonomic constraints of a domain: interface, then stance foot."""
-        return [InterfaceConstraint(), PointContact(self.feet[domain], tuple(anchor))]
+        """The plant's holonomic constraints in a domain: interface (rigid socket only),
+        then stance foot."""
+        foot = PointContact(self.feet[domain], tuple(anchor))
+        return [foot] if self.socket is not None else [InterfaceConstraint(), foot]
 
     def constraints_per_domain(self) -> dict[int, list]:
-        """Each domain's constraints with the stance foot anchored at the origin: their
-        J_h and J̇_h q̇ (all that feedback linearization needs) do not depend on the
-        anchor, so a controller can hold these."""
-        return {d: self.constraints(d, (0.0, 0.0)) for d in (PS, PNS)}
+        """Each domain's rigid-socket constraints (interface, then the stance foot
+        anchored at the origin): their J_h and J̇_h q̇ (all that feedback linearization
+        needs) do not depend on the anchor, so a controller can hold these. With a
+        compliant socket this is the controllers' model, not the plant's."""
+        return {d: [InterfaceConstraint(), PointContact(self.feet[d], (0.0, 0.0))]
+                for d in (PS, PNS)}
+
+    def socket_force(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """The compliant socket's F_f (its generalized force on q_f) at (q, q̇)."""
+        return self.socket.force(q[self._q_f], v[self._v_f])
 
     def set_initial_state(self, context, q: np.ndarray, v: np.ndarray, domain: int) -> None:
         """Sets (q, q̇) and anchors the stance foot where it is."""
@@ -198,6 +232,10 @@ class HumanProsthesisPlant(LeafSystem):
             sol = self._pinned[domain].solve(q, v, self.actuation(context), anchor,
                                              self.config.baumgarte_rate, external)
         else:
+            if self.socket is not None:   # the spring-damper on q_f (eq. 1's J_fᵀ F_f)
+                tau = np.zeros(self.nv) if external is None else np.array(external)
+                tau[self._v_f] += self.socket_force(q, v)
+                external = tau
             sol = solve_constrained(self.model, self.constraints(domain, anchor), q, v,
                                     self.actuation(context), self.config.baumgarte_rate,
                                     external)
@@ -209,7 +247,10 @@ class HumanProsthesisPlant(LeafSystem):
 
     def _calc_multipliers(self, context, value) -> None:
         sol = self.solution(context)
-        if isinstance(sol, ConstrainedSolution):
+        if self.socket is not None:
+            q, v = self.qv(context)
+            value.set_value((self.socket_force(q, v), sol.multiplier("lambda_g")))
+        elif isinstance(sol, ConstrainedSolution):
             value.set_value((sol.multiplier("F_f"), sol.multiplier("lambda_g")))
         else:
             value.set_value(self._pinned[int(self.hybrid(context).domain)].multipliers(sol))
@@ -237,7 +278,10 @@ class HumanProsthesisPlant(LeafSystem):
         output.SetAtIndex(0, self.hybrid(context).steps)
 
     def _output_F_f(self, context, output: BasicVector) -> None:
-        output.SetFromVector(self.multipliers(context)[0])
+        if self.socket is not None:
+            output.SetFromVector(self.socket_force(*self.qv(context)))
+        else:
+            output.SetFromVector(self.multipliers(context)[0])
 
     def _output_lambda_g(self, context, output: BasicVector) -> None:
         output.SetFromVector(self.multipliers(context)[1])

@@ -137,6 +137,11 @@ def add_human(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: Gait,
         PlanarModel(plant.model.urdf), plant.constraints_per_domain(), gait, config.human))
     for port in ("x", "domain"):
         builder.Connect(plant.GetOutputPort(port), human.GetInputPort(port))
+    if human.HasInputPort("F_f"):   # the felt-force socket model (issue 18)
+        if not config.plant.socket.compliant:
+            raise UserError("human.socket: felt-force needs a compliant plant socket "
+                            "(plant.socket.kind: compliant)")
+        builder.Connect(plant.GetOutputPort("F_f"), human.GetInputPort("F_f"))
     builder.Connect(human.GetOutputPort("u_r"), plant.GetInputPort("u_r"))
     return human
 

@@ -47,14 +47,24 @@ class InitialPose:
             raise UserError(f"{path}domain must be 'ps' or 'pns', got '{self.domain}'")
 
 
+#: ``integrator.scheme``: Drake's error-controlled schemes this project has used.
+INTEGRATOR_SCHEMES = ("runge_kutta3", "radau3", "implicit_euler", "velocity_implicit_euler")
+
+
 @dc.dataclass
 class IntegratorConfig:
     """Error-controlled Runge-Kutta 3 with a cap on the step."""
 
     accuracy: float = 1e-5
     max_step_s: float = 2e-3
+    #: Drake's integrator scheme (``runge_kutta3``; an implicit one, e.g. ``radau3``,
+    #: for a stiff plant such as the compliant socket's damper on the socket link).
+    scheme: str = "runge_kutta3"
 
     def validate(self, path: str) -> None:
+        if self.scheme not in INTEGRATOR_SCHEMES:
+            raise UserError(f"{path}scheme must be one of {', '.join(INTEGRATOR_SCHEMES)}, "
+                            f"not '{self.scheme}'")
         require_positive(path, "accuracy", self.accuracy)
         require_positive(path, "max_step_s", self.max_step_s)
 

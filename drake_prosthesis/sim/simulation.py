@@ -131,7 +131,7 @@ def _simulator(built: BuiltDiagram, config: ScenarioConfig) -> Simulator:
     else:
         q0, v0, domain = initial_state(plant, config.initial)
     plant.set_initial_state(plant.GetMyMutableContextFromRoot(root), q0, v0, domain)
-    ResetIntegratorFromFlags(simulator, "runge_kutta3", config.integrator.max_step_s)
+    ResetIntegratorFromFlags(simulator, config.integrator.scheme, config.integrator.max_step_s)
     simulator.get_mutable_integrator().set_target_accuracy(config.integrator.accuracy)
     root.SetAccuracy(config.integrator.accuracy)
     return simulator
@@ -190,6 +190,17 @@ def collect_logs(built: BuiltDiagram, root) -> dict[str, np.ndarray]:
     return logs
 
 
+def _socket_summary(config: ScenarioConfig, plant: HumanProsthesisPlant,
+                    logs: dict[str, np.ndarray]) -> dict:
+    """A compliant socket's settings, the dynamics path it ran on, and its largest
+    deflection |q_f| (mm, mm, deg) over the run (issue 18)."""
+    q_f = logs["x"][:, plant._q_f] if len(logs["x"]) else np.zeros((1, 3))
+    peak = np.abs(q_f).max(axis=0)
+    return {"socket": config.plant.socket.describe(), "plant_dynamics": plant.dynamics_path,
+            "socket_deflection_max": [round(peak[0] * 1e3, 2), round(peak[1] * 1e3, 2),
+                                      round(math.degrees(peak[2]), 2)]}
+
+
 def summarize(config: ScenarioConfig, plant: HumanProsthesisPlant, plant_context,
               logs: dict[str, np.ndarray], wall: float, reason: str, interrupted: bool) -> dict:
     h = plant.hybrid(plant_context)
@@ -199,6 +210,7 @@ def summarize(config: ScenarioConfig, plant: HumanProsthesisPlant, plant_context
         "scenario": config.name,
         "controller": config.controller,
         "human_timing": config.human.describe() if config.controller != "zero-torque" else None,
+        **(_socket_summary(config, plant, logs) if config.plant.socket.compliant else {}),
         "steps_completed": int(h.steps),
         "fell": bool(h.fell),
         "fall_time_s": float(h.t_fall) if h.fell else None,
