@@ -203,3 +203,40 @@ def test_felt_force_human_needs_a_compliant_socket():
     config.plant.socket = SocketConfig(kind="compliant")
     built = build_diagram(config, detail="loop")    # the F_f it feels: no algebraic loop
     assert built.diagram.GetSubsystemByName("human_controller").HasInputPort("F_f")
+
+
+def test_felt_force_human_linearizes_the_compliant_plant_and_rigid_model_does_not(full_sim):
+    """On the compliant plant, the felt-force human's u_r gives ÿ_human = −K_p y − K_d ẏ
+    exactly (its model is the plant's dynamics at the felt F_f); the rigid-socket model's
+    u_r at the same deflected state does not."""
+    from conftest import random_state
+    from drake_prosthesis.control.human_controller import HumanController
+    from drake_prosthesis.gait.gait_file import load_gait
+    from drake_prosthesis.gait.outputs import output_terms
+    from drake_prosthesis.plant.planar_model import PlanarModel
+
+    plant = HumanProsthesisPlant(full_sim, _compliant())
+    gait = load_gait()
+    humans = {s: HumanController(PlanarModel(full_sim.urdf), plant.constraints_per_domain(),
+                                 gait, HumanControlConfig(rate_hz=0.0, socket=s))
+              for s in ("felt-force", "rigid")}
+    g = gait.domain("ps").human_part()
+    for seed in range(3):
+        q, v = random_state(full_sim, seed)
+        for j, dq, dv in zip(INTERFACE_JOINTS, (0.01, 0.02, 0.05), (0.1, -0.2, 0.5),
+                             strict=True):
+            q[full_sim.q_index(j)], v[full_sim.v_index(j)] = dq, dv
+        J = full_sim.point_kinematics(q, v, plant.feet[PS])[1]
+        v = null_space(J) @ (null_space(J).T @ v)     # the stance foot at rest
+        u_s = np.array([17.0])
+        F_f = plant.socket_force(q, v)
+        out = output_terms(full_sim, q, v, g)
+        nu = -400.0 * out.y - 40.0 * out.y_dot
+        miss = {}
+        for s, human in humans.items():
+            u_r = human.torque(q, v, u_s, PS, F_f)[0]
+            ctx = _pinned_context(plant, q, v, plant.torque_vector(u_r, u_s),
+                                  np.zeros(full_sim.nv))
+            miss[s] = np.abs(out.J @ plant.solution(ctx).vdot + out.Jdot_v - nu).max()
+        assert miss["felt-force"] < 1e-6
+        assert miss["rigid"] > 1.0
