@@ -30,9 +30,10 @@ joints of 350 N m/rad, 175 N m s/rad, ±7°. In this planar model:
   order; a stiffer x would be the less conservative choice. ``stiffness[0]`` etc.
   override it (a rigid x is e.g. 1e7 N/m).
 
-Damping 1e4 N s/m against 2e4 N/m is heavily overdamped (ζ ≈ 4 under 70 kg); the
-static deflection of the piston under body weight (≈ 700 N / 2e4 N/m = 35 mm)
-reaches its travel limit, so the end stops carry load in stance at the default.
+Damping 1e4 N s/m against 2e4 N/m is heavily overdamped (ζ ≈ 4 under 75 kg); the
+static deflection of the piston under the body weight above the socket (736 N / 2e4 N/m
+= 37 mm) is past its travel, but in walking (paper-sim, PD) the piston reaches 17 mm: the
+stance is shorter than the damper's time constant C/K = 0.5 s (docs/compliant_socket.md).
 """
 
 
