@@ -186,6 +186,10 @@ def test_plant_kind_is_validated(tmp_path):
     good.write_text("plant:\n  kind: multibody-contact\ncontact:\n  time_step_s: 0.0005\n")
     config = load_scenario("paper-sim", good)
     assert config.plant.kind == "multibody-contact" and config.contact.time_step_s == 5e-4
+    both = tmp_path / "both.yaml"   # the contact plant welds the socket: no compliant one
+    both.write_text("plant:\n  kind: multibody-contact\n  socket: {kind: compliant}\n")
+    with pytest.raises(UserError, match="socket.kind compliant needs plant.kind hybrid"):
+        load_scenario("paper-sim", both)
 
 
 def test_paper_sim_runs_on_the_contact_plant(tmp_path):
