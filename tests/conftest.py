@@ -60,3 +60,22 @@ def care_by_hand(q1: float, q2: float) -> np.ndarray:
     p12 = np.sqrt(q1)
     p22 = np.sqrt(q2 + 2 * p12)
     return np.array([[p12 * p22, p12], [p12, p22]])
+
+
+def mid_stance_walk():
+    """The gait, a plant and a mid-stance state (τ ≈ 0.4) of a paper-sim id-clf-qp-ff walk
+    with the continuous human: (gait, plant, q, v), 0.17 s after the gait's initial state."""
+    from pydrake.systems.analysis import Simulator
+
+    from drake_prosthesis.sim.diagram import build_diagram
+    from drake_prosthesis.sim.scenarios import load_scenario
+    from drake_prosthesis.sim.simulation import gait_initial_state
+
+    config = load_scenario("paper-sim", controller="id-clf-qp-ff")
+    config.human.rate_hz = 0.0
+    built = build_diagram(config)
+    simulator = Simulator(built.diagram)
+    context = built.plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    built.plant.set_initial_state(context, *gait_initial_state(built.plant, built.gait))
+    simulator.AdvanceTo(0.17)
+    return built.gait, built.plant, *built.plant.qv(context)

@@ -20,12 +20,15 @@ from drake_prosthesis.experiments.figures_command import load_results, paper_fig
 
 #: Stem → axes: Fig. 3's four outputs, Fig. 4b's four force components, Fig. 5
 #: against time: one panel per controller but -ff and -ffx, Fig. 6: V̇ and the torque.
-EXPECTED_AXES = {"fig3_gait_fit": 4, "fig4a_stance_knee_torque": 1, "fig4b_force_estimate": 4,
-                 "fig5_knee_tracking": 1, "fig5_hardware_knee_tracking": 8,
-                 "fig6_clf_condition": 2}
 #: compare's paper-sim variants: the paper's, -fest-ri, -ffx, issue 16's force sources and
 #: its impedance baseline (a panel of Fig. 5 hardware each but the two exact-force ones).
 CONTROLLERS = VARIANTS["paper-sim"]
+EXACT_FORCE = ("id-clf-qp-ff", "id-clf-qp-ffx")
+EXPECTED_AXES = {"fig3_gait_fit": 4, "fig4a_stance_knee_torque": 1, "fig4b_force_estimate": 4,
+                 "fig5_knee_tracking": 1,
+                 "fig5_hardware_knee_tracking": len([c for c in CONTROLLERS
+                                                     if c not in EXACT_FORCE]),
+                 "fig6_clf_condition": 2}
 
 
 @pytest.fixture(scope="module")

@@ -11,6 +11,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
+from conftest import mid_stance_walk
 from drake_prosthesis.common.config_io import validate_tree
 from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.hardware.load_cell import LoadCell, LoadCellConfig
@@ -166,19 +167,7 @@ def test_load_cell_force_is_the_readings_joint_space_force_and_keeps_the_foot_at
 def mid_stance():
     """The gait, a plant and a mid-stance state of an id-clf-qp-ff walk (as
     test_reflected_inertia's ``setup``)."""
-    from drake_prosthesis.sim.diagram import build_diagram
-    from drake_prosthesis.sim.scenarios import load_scenario
-    from drake_prosthesis.sim.simulation import gait_initial_state
-
-    config = load_scenario("paper-sim", controller="id-clf-qp-ff")
-    config.human.rate_hz = 0.0
-    built = build_diagram(config)
-    simulator = Simulator(built.diagram)
-    root = simulator.get_mutable_context()
-    context = built.plant.GetMyMutableContextFromRoot(root)
-    built.plant.set_initial_state(context, *gait_initial_state(built.plant, built.gait))
-    simulator.AdvanceTo(0.17)
-    return built.gait, built.plant, *built.plant.qv(context)
+    return mid_stance_walk()
 
 
 def test_lc_x_term_gives_the_closed_loops_acceleration_under_a_new_torque(mid_stance):

@@ -7,10 +7,9 @@ import math
 import numpy as np
 import pytest
 from pydrake.math import RotationMatrix
-from pydrake.systems.analysis import Simulator
 from test_control import _feedback_linearizing_torque
 
-from conftest import load
+from conftest import load, mid_stance_walk
 from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.control.human_controller import HumanControlConfig, HumanController
 from drake_prosthesis.control.id_clf_qp import IDCLFQP, QPWeights
@@ -33,9 +32,6 @@ from drake_prosthesis.plant.subsystem import (
     ProsthesisSubsystem,
     subsystem_state_from_full,
 )
-from drake_prosthesis.sim.diagram import build_diagram
-from drake_prosthesis.sim.scenarios import load_scenario
-from drake_prosthesis.sim.simulation import gait_initial_state
 
 #: Drake's spatial-vector rows (ω_x, ω_y, ω_z, v_x, v_y, v_z) of the planar (v_x, v_z, ω_y).
 PLANAR = [3, 5, 1]
@@ -44,15 +40,7 @@ PLANAR = [3, 5, 1]
 @pytest.fixture(scope="module")
 def setup():
     """The gait, a plant and a mid-stance state (τ ≈ 0.4) of an id-clf-qp-ff walk."""
-    config = load_scenario("paper-sim", controller="id-clf-qp-ff")
-    config.human.rate_hz = 0.0
-    built = build_diagram(config)
-    simulator = Simulator(built.diagram)
-    root = simulator.get_mutable_context()
-    context = built.plant.GetMyMutableContextFromRoot(root)
-    built.plant.set_initial_state(context, *gait_initial_state(built.plant, built.gait))
-    simulator.AdvanceTo(0.17)
-    return built.gait, built.plant, *built.plant.qv(context)
+    return mid_stance_walk()
 
 
 def reflected(gait, form: str, scale: float = 1.0) -> ReflectedHumanModel:
