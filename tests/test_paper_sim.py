@@ -22,9 +22,10 @@ from drake_prosthesis.sim.scenarios import load_scenario
 from drake_prosthesis.sim.simulation import simulate
 
 STEPS = 20
-#: The paper's variants and -fest-ri, run for 20 steps here; the other force
-#: sources (issue 16) have their own tests and compare's 1-step test.
-WALKS = ("pd", "id-clf-qp", "id-clf-qp-ff", "id-clf-qp-fest", "id-clf-qp-fest-ri")
+#: The paper's QP variants and -fest-ri, run for 20 steps here (no test here reads a PD
+#: walk: PD's rows are compare's and the figures' tests'); the other force sources
+#: (issue 16) have their own tests and compare's 1-step test.
+WALKS = ("id-clf-qp", "id-clf-qp-ff", "id-clf-qp-fest", "id-clf-qp-fest-ri")
 
 
 @pytest.fixture(scope="module")
