@@ -132,13 +132,11 @@ class Prosthesis(Diagram):
         if self.source == "momentum-observer":
             return MomentumObserver(model, period, self.config.momentum_observer.cutoff_hz,
                                     socket, settle_samples=settle)
-        if self.source == "load-cell":   # -lc-x: with the human's model (its Ĝ)
-            human = (ReflectedHumanModel(self.sub_urdf, PlanarModel(self.human_urdf),
-                                         gait.domain("ps"), self.config.reflected_inertia)
-                     if self.config.stance in AFFINE_SOURCE_LAWS else None)
-            if human is None:
+        if self.source == "load-cell":
+            if self.config.stance not in AFFINE_SOURCE_LAWS:
                 return LoadCellForce(self._sub())
-            return LoadCellForce(self._sub(), human, period,
+            # -lc-x: with the human's reflected-inertia model (its Ĝ)
+            return LoadCellForce(self._sub(), self._reflected_model(gait), period,
                                  LoadCell(self.config.load_cell).step_deficit(period))
         return ForceEstimator(model, period, self.config.estimator_n, socket,
                               settle_samples=settle)
@@ -164,12 +162,16 @@ class Prosthesis(Diagram):
         what it computed at its last state (``PlanarModel.memoized``: exact, per state),
         so the residual reuses it instead of setting the state again and asking Drake
         (or, for -fest-ri, the reflected-inertia map) a second time."""
-        if self._stance is None and not self.reflected:
-            self._stance = self._controller_model()
-        elif self._stance is None:
-            self._stance = ReflectedHumanModel(self.sub_urdf, PlanarModel(self.human_urdf),
-                                               gait.domain("ps"), self.config.reflected_inertia)
+        if self._stance is None:
+            self._stance = (self._reflected_model(gait) if self.reflected
+                            else self._controller_model())
         return self._stance
+
+    def _reflected_model(self, gait: Gait) -> ReflectedHumanModel:
+        """A prosthesis model of its own with the human's inertia reflected at the socket
+        (``control.reflected_inertia``), from the nominal human model."""
+        return ReflectedHumanModel(self.sub_urdf, PlanarModel(self.human_urdf),
+                                   gait.domain("ps"), self.config.reflected_inertia)
 
     def _sensors(self, gait: Gait, params: ProsthesisParams) -> LeafSystem:
         full = PlanarModel(self.full_urdf)
