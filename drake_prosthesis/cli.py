@@ -38,7 +38,8 @@ def _parser() -> argparse.ArgumentParser:
     s = sub.add_parser("simulate", help="run a scenario and write its summary, log and replay")
     s.add_argument("--scenario", default="passive")
     s.add_argument("--controller", default=None)
-    s.add_argument("--steps", type=int, default=None)
+    s.add_argument("--steps", type=int, default=None,
+                   help="stop after this many steps (0: no step limit, run to the time limit)")
     s.add_argument("--config", type=Path, default=None, help="YAML overriding scenario fields")
     s.add_argument("--summary", type=Path, default=None, help="summary JSON to write")
     s.add_argument("--log", type=Path, default=None, help="log .npz to write")

@@ -116,6 +116,33 @@ def test_bad_scenario_input_is_one_line_exit_2(tmp_path, capsys, what, content, 
     assert not summary.exists()
 
 
+def test_config_from_a_pipe_is_read_once_and_applied(tmp_path):
+    """``--config /dev/stdin`` (a pipe can be read only once): the override and the
+    moved-key check see the same text; the defaults do not load silently."""
+    import threading
+
+    fifo = tmp_path / "config.fifo"
+    os.mkfifo(fifo)
+    text = "prosthesis: {epsilon: 0.0625}\nmax_sim_time_s: 1.25\n"
+
+    def write() -> None:
+        with open(fifo, "w") as f:
+            f.write(text)
+        # A second reader, if any, gets an empty pipe (what /dev/stdin gives it).
+        deadline = time.monotonic() + 1.0
+        while time.monotonic() < deadline:
+            try:
+                os.close(os.open(fifo, os.O_WRONLY | os.O_NONBLOCK))
+            except OSError:
+                time.sleep(0.01)
+
+    writer = threading.Thread(target=write, daemon=True)
+    writer.start()
+    config = load_scenario("paper-sim", fifo)
+    writer.join(timeout=10)
+    assert (config.prosthesis.epsilon, config.max_sim_time_s) == (0.0625, 1.25)
+
+
 BAD_COMMAND_LINES = [
     (["simulate", "--scenario", "moon-walk"], "unknown scenario 'moon-walk'"),
     (["simulate", "--scenario", "paper-hardware", "--controller", "id-clf-qp-ff"],

@@ -67,17 +67,23 @@ def validate_tree(obj: object, path: str = "") -> None:
         check(path)
 
 
-def load_typed(schema: type[T], *, filename: Path | str | None = None, data: str | None = None,
-               defaults: T | None = None) -> T:
-    """Loads ``schema`` from a YAML file or string; raises UserError on bad input."""
-    source = str(filename) if filename is not None else "<yaml>"
+def read_config_text(filename: Path | str) -> str:
+    """A config file's text, read once (a pipe such as /dev/stdin can be read only once);
+    UserError when it cannot be read."""
     try:
-        if filename is not None:
-            text = Path(filename).read_text()
-        else:
-            text = data or "{}"
+        return Path(filename).read_text()
     except OSError as e:
-        raise UserError(f"cannot read {source}: {e.strerror}") from None
+        raise UserError(f"cannot read {filename}: {e.strerror}") from None
+
+
+def load_typed(schema: type[T], *, filename: Path | str | None = None, data: str | None = None,
+               defaults: T | None = None, source: str | None = None) -> T:
+    """Loads ``schema`` from a YAML file or string (``source``: the name the errors give
+    for a string); raises UserError on bad input."""
+    if filename is not None:
+        source, text = str(filename), read_config_text(filename)
+    else:
+        source, text = source or "<yaml>", data or "{}"
     try:
         raw = yaml_load(data=text) if text.strip() else {}
     except Exception as e:  # the YAML parser's own message, on one line

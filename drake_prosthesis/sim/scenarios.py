@@ -13,7 +13,12 @@ from pathlib import Path
 
 from pydrake.common.yaml import yaml_load
 
-from drake_prosthesis.common.config_io import load_typed, require_positive, validate_tree
+from drake_prosthesis.common.config_io import (
+    load_typed,
+    read_config_text,
+    require_positive,
+    validate_tree,
+)
 from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.control.human_controller import HumanControlConfig
 from drake_prosthesis.control.prosthesis_controller import STANCE_LAWS, WHOLE_STRIDE_LAWS
@@ -97,7 +102,8 @@ class ScenarioConfig:
     contact: ContactPlantConfig = dc.field(default_factory=ContactPlantConfig)
     initial: InitialPose = dc.field(default_factory=InitialPose)
     integrator: IntegratorConfig = dc.field(default_factory=IntegratorConfig)
-    #: Stop after this many steps (impacts) or this much simulated time.
+    #: Stop after this many steps (impacts) or this much simulated time, whichever
+    #: comes first; 0: no step limit (the run goes to ``max_sim_time_s`` or a fall).
     steps: int = 20
     max_sim_time_s: float = 10.0
     #: Period of the logs (s).
@@ -195,8 +201,9 @@ def load_scenario(name: str, config_file: Path | str | None = None,
         raise UserError(f"unknown scenario '{name}' (valid: {', '.join(scenario_names())})")
     config = SCENARIOS[name]()
     if config_file:
-        check_moved_keys(config_file)
-        config = load_typed(ScenarioConfig, filename=config_file, defaults=config)
+        text = read_config_text(config_file)
+        check_moved_keys(text, str(config_file))
+        config = load_typed(ScenarioConfig, data=text, defaults=config, source=str(config_file))
     if controller is not None:
         config.controller = controller
     if config.controller in STANCE_LAWS:
@@ -224,10 +231,10 @@ MOVED_KEYS = {
 }
 
 
-def check_moved_keys(config_file: Path | str) -> None:
-    """A one-line UserError for a key of ``MOVED_KEYS`` in a scenario file."""
+def check_moved_keys(text: str, source: str) -> None:
+    """A one-line UserError for a key of ``MOVED_KEYS`` in a scenario file's ``text``."""
     try:
-        raw = yaml_load(filename=str(config_file))
+        raw = yaml_load(data=text)
     except Exception:  # noqa: BLE001 - unreadable or bad YAML: load_typed names it
         return
     for key, hint in MOVED_KEYS.items():
@@ -235,4 +242,4 @@ def check_moved_keys(config_file: Path | str) -> None:
         for part in key.split("."):
             node = node.get(part) if isinstance(node, dict) else None
         if node is not None:
-            raise UserError(f"{config_file}: '{key}' has moved: {hint}")
+            raise UserError(f"{source}: '{key}' has moved: {hint}")
