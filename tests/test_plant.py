@@ -141,7 +141,9 @@ def test_diagram_cli_writes_dot(tmp_path):
 
 def test_same_config_gives_identical_logs():
     """Determinism: two runs of one config (noise, a seed, a sensor fault) produce
-    bit-identical logs, every one of them; another seed does not."""
+    bit-identical logs, every one of them, whether or not the run makes a replay
+    (a visualizer inside the diagram ended integrator steps at its publishes:
+    ``viz.replay``); another seed does not."""
     from drake_prosthesis.hardware.faults import Fault
     config = load_scenario("paper-hardware", controller="id-clf-qp-fest", steps=1)
     config.max_sim_time_s = 0.3
@@ -157,7 +159,9 @@ def test_same_config_gives_identical_logs():
         out["diagnostics"] = np.delete(out["diagnostics"], timing, axis=1)
         return out
 
-    a, b = logs(simulate(config)), logs(simulate(config))
+    replayed = simulate(config, html=True)
+    assert replayed.html
+    a, b = logs(simulate(config)), logs(replayed)
     for key in a:
         assert np.array_equal(a[key], b[key]), key
     config.prosthesis.hardware.seed = 8

@@ -116,8 +116,14 @@ def test_claim_ids_follow_the_papers_sections():
         claim_id("paper-sim", "something else")
 
 
-def test_rerun_after_an_interruption_redoes_only_the_unfinished_parts(quick):
+def test_rerun_after_an_interruption_redoes_only_the_unfinished_parts(quick, monkeypatch):
     out, _ = quick
+    first_commit = json.loads((out / "provenance.json").read_text())["versions"]["git_commit"]
+    # A commit made between the two invocations: only the parts redone are its.
+    import drake_prosthesis.experiments.reproduce as reproduce_module
+
+    new_commit = "f" * 40
+    monkeypatch.setattr(reproduce_module, "versions", lambda: {"git_commit": new_commit})
     # An interrupted run part (its log gone) and a part whose file was cut short.
     (out / "paper-hardware" / "pd.npz").unlink()
     svg = out / "diagram" / "paper-sim.svg"
@@ -133,6 +139,11 @@ def test_rerun_after_an_interruption_redoes_only_the_unfinished_parts(quick):
     records = {json.loads(p.read_text())["part"] for p in (out / RECORDS).glob("*.json")
                if p.name != "quick_gait.yaml"}
     assert _parts(last, "kept") == records - _parts(last, "ran")
+    commits = json.loads((out / "provenance.json").read_text())["part_commits"]
+    assert {p for p, c in commits.items() if c == new_commit} == _parts(last, "ran")
+    assert {c for p, c in commits.items() if p not in _parts(last, "ran")} == {first_commit}
+    header = (out / "index.html").read_text().split("</p>", 1)[0]
+    assert first_commit in header and new_commit in header
     assert {p: p.stat().st_mtime_ns for p in untouched} == mtimes
     assert (out / "paper-hardware" / "pd.npz").exists() and svg.stat().st_size > 1000
 

@@ -53,7 +53,7 @@ from pathlib import Path
 from drake_prosthesis.common.config_io import dump_typed
 from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.common.files import write_json, write_npz, write_text
-from drake_prosthesis.common.provenance import provenance
+from drake_prosthesis.common.provenance import provenance, versions
 from drake_prosthesis.experiments.compare import (
     N_TABLE,
     PAPER_CONDITION,
@@ -164,10 +164,11 @@ def is_complete(out: Path, part: Part) -> bool:
                for rel, size in record["outputs"].items())
 
 
-def _finish(out: Path, part: Part, paths, wall_s: float, log, since: str) -> None:
+def _finish(out: Path, part: Part, paths, wall_s: float, log, since: str,
+            commit: str | None) -> None:
     write_json(out / RECORDS / part.record, {
         "part": part.name, "key": part.key, "outputs": _sizes(out, paths),
-        "wall_s": round(wall_s, 3),
+        "wall_s": round(wall_s, 3), "git_commit": commit,
         "finished_utc": datetime.now(timezone.utc).isoformat(timespec="milliseconds")})
     log(f"ran {part.name} ({wall_s:.1f} s {since})")
 
@@ -251,6 +252,8 @@ def reproduce(out: Path, workers: int = 1, quick: bool = False, steps: int | Non
     if not rate_hz > 0:
         raise UserError(f"reproduce: --rate-hz must be positive, got {rate_hz}")
     t0 = time.perf_counter()
+    # The versions the runs are made with: a commit made while they run is not theirs.
+    started = versions()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     all_parts = plan(steps, quick, rate_hz)
@@ -269,7 +272,7 @@ def reproduce(out: Path, workers: int = 1, quick: bool = False, steps: int | Non
         return not is_complete(out, part) or any(d in ran for d in part.deps)
 
     def done(part: Part, paths, wall: float, since: str = "its own") -> None:
-        _finish(out, part, paths, wall, log, since)
+        _finish(out, part, paths, wall, log, since, started["git_commit"])
         ran.append(part.name)
         bar.update()
 
@@ -303,8 +306,11 @@ def reproduce(out: Path, workers: int = 1, quick: bool = False, steps: int | Non
         bar.close()
         log_file.close()
     rows = _claims_table(out, parts)
-    write_json(out / "provenance.json", provenance(configs={
-        p.name.removeprefix("run "): dump_typed(p.config) for p in all_parts if p.kind == "run"}))
+    record = provenance(configs={
+        p.name.removeprefix("run "): dump_typed(p.config) for p in all_parts if p.kind == "run"})
+    record["versions"] = started
+    record["part_commits"] = _part_commits(out, all_parts)
+    write_json(out / "provenance.json", record)
     report = write_report(out, "drake_prosthesis: the paper reproduced"
                           + (" (--quick: short runs)" if quick else ""))
     return Outcome(ran, kept, rows, report, time.perf_counter() - t0)
@@ -344,6 +350,19 @@ def _run_tasks(out: Path, pending: list[Part], workers: int, gait_config: str | 
             finish(futures[future], future.result(), time.perf_counter() - start,
                    "after the cluster started")
             future.release()
+
+
+def _part_commits(out: Path, parts: list[Part]) -> dict[str, str | None]:
+    """Each part's commit, from its record (a resumed reproduction keeps the parts an
+    earlier invocation made, at the commit that made them)."""
+    commits = {}
+    for part in parts:
+        try:
+            commits[part.name] = json.loads((out / RECORDS / part.record).read_text()
+                                            ).get("git_commit")
+        except (OSError, ValueError):
+            commits[part.name] = None
+    return commits
 
 
 def _claims_table(out: Path, parts: dict[str, Part]) -> list[ClaimRow]:

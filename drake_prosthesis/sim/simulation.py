@@ -7,7 +7,6 @@ import math
 import time
 
 import numpy as np
-from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import EventStatus
 
@@ -25,6 +24,7 @@ from drake_prosthesis.sim.diagram import (
 )
 from drake_prosthesis.sim.metrics import controller_metrics, swing_summary
 from drake_prosthesis.sim.scenarios import InitialPose, ScenarioConfig
+from drake_prosthesis.viz.replay import replay_html
 
 _POSE_JOINTS = {"torso_pitch_deg": "base_pitch", "left_hip_deg": "left_hip",
                 "left_knee_deg": "left_knee", "right_hip_deg": "right_hip",
@@ -92,25 +92,20 @@ def simulate(config: ScenarioConfig, *, html: bool = False, progress: bool = Fal
     ``prosthesis_controller_factory``: a prosthesis controller of your own in
     place of ``ProsthesisController`` (the protocol: ``prosthesis.protocol``).
     """
-    meshcat = Meshcat() if html else None
-    built = build_diagram(config, meshcat, prosthesis_controller_factory)
+    # The replay is made from the logs afterwards (viz.replay): a visualizer in the
+    # diagram would end integrator steps at its publishes and change the run.
+    built = build_diagram(config, None, prosthesis_controller_factory)
     simulator = _simulator(built, config)
     root = simulator.get_mutable_context()
     plant = built.plant
     stop = {"reason": "time limit"}
     simulator.set_monitor(_stop_monitor(plant, config.steps, stop))
-    if built.visualizer is not None:
-        built.visualizer.StartRecording()
     wall0 = time.perf_counter()
     simulator.Initialize()
     interrupted = _advance(simulator, config.max_sim_time_s, stop, progress)
     wall = time.perf_counter() - wall0
-    html_text = None
-    if built.visualizer is not None:
-        built.visualizer.StopRecording()
-        built.visualizer.PublishRecording()
-        html_text = meshcat.StaticHtml()
     logs = collect_logs(built, root)
+    html_text = replay_html(str(plant.model.urdf), plant.feet, logs) if html else None
     summary = summarize(config, plant, plant.GetMyContextFromRoot(root), logs, wall,
                         stop["reason"], interrupted)
     summary["error"] = stop.get("error")

@@ -278,6 +278,23 @@ def _provenance(directory: Path) -> str:
     return "".join(out)
 
 
+def _commits(directory: Path) -> str:
+    """Which commit made the results (from their provenance.json: the commit at the
+    start of the command, and each resumed part's), beside the one checked out now."""
+    made = set()
+    for f in _folders(directory):
+        r = _read_json(f / "provenance.json") if (f / "provenance.json").exists() else None
+        if isinstance(r, dict):
+            made.add(r.get("versions", {}).get("git_commit"))
+            made.update((r.get("part_commits") or {}).values())
+    made.discard(None)
+    now = versions().get("git_commit")
+    if not made:
+        return f"No provenance.json here; checked out now: <code>{_e(now)}</code>."
+    text = "Results made at commit " + ", ".join(f"<code>{_e(c)}</code>" for c in sorted(made))
+    return text + ("." if made == {now} else f" (checked out now: <code>{_e(now)}</code>).")
+
+
 def _versions_table(v: dict) -> str:
     rows = "".join(f"<tr><th>{_e(k)}</th><td>{_e(x)}</td></tr>" for k, x in v.items())
     return f"<table class='versions'>{rows}</table>"
@@ -291,14 +308,13 @@ def report_html(directory: Path, title: str | None = None) -> str:
     title = title or f"drake_prosthesis: {directory.resolve().name}"
     embedded = embedded_replays(directory)
     folders = "".join(_folder_section(f, directory, embedded) for f in _folders(directory))
-    commit = versions().get("git_commit")
     now = datetime.now(timezone.utc).isoformat(timespec="seconds")
     return (
         "<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'>"
         f"<title>{_e(title)}</title><style>{_CSS}</style></head><body>"
         f"<h1>{_e(title)}</h1><p>Gehlhar &amp; Ames, <i>Model-Dependent Prosthesis Control "
-        "with Interaction Force Estimation</i>, reproduced with Drake. Report written "
-        f"{_e(now)} at commit <code>{_e(commit)}</code>.</p>"
+        f"with Interaction Force Estimation</i>, reproduced with Drake. {_commits(directory)} "
+        f"Report written {_e(now)}.</p>"
         f"<section><h2>The paper's claims</h2>{_claims_table(claim_rows_in(directory))}"
         f"</section><section><h2>Block diagram</h2>{_diagrams(directory)}</section>"
         f"{folders}<section><h2>Provenance</h2>{_provenance(directory)}</section>"
