@@ -206,19 +206,22 @@ def _diagram(args) -> int:
 
 
 def _compare(args) -> int:
+    from drake_prosthesis.common.provenance import versions
     from drake_prosthesis.experiments.compare import compare_text, run_compare
 
+    started = versions()  # the runs' versions: a commit made while they run is not theirs
     results, claims = run_compare(args.scenario, args.out / args.scenario, args.steps,
                                   progress=not args.no_progress, workers=args.workers,
                                   rate_hz=args.rate_hz)
-    _compare_report(args)
+    _compare_report(args, started)
     print(compare_text(args.scenario, results, claims, args.steps), end="")
     print(f"\nwrote {args.out / args.scenario}/ (compare.txt, compare.json, figures, logs)")
     return 0 if all(c.passed is not False for c in claims) else 1
 
 
-def _compare_report(args) -> None:
-    """compare's provenance (every variant's config) and report page."""
+def _compare_report(args, started: dict) -> None:
+    """compare's provenance (every variant's config, the versions ``started`` with)
+    and report page."""
     from drake_prosthesis.common.config_io import dump_typed
     from drake_prosthesis.common.files import write_json
     from drake_prosthesis.common.provenance import provenance
@@ -228,8 +231,9 @@ def _compare_report(args) -> None:
     out = args.out / args.scenario
     configs = variant_configs(args.scenario, args.steps, args.rate_hz,
                               estimator_ns=N_TABLE.get(args.scenario, ()))
-    write_json(out / "provenance.json",
-               provenance(configs={k: dump_typed(c) for k, c in configs.items()}))
+    record = provenance(configs={k: dump_typed(c) for k, c in configs.items()})
+    record["versions"] = started
+    write_json(out / "provenance.json", record)
     write_report(out, f"drake_prosthesis compare: {args.scenario}")
 
 
