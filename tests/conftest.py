@@ -1,8 +1,13 @@
-"""Shared fixtures: the generated models, loaded once per test session."""
+"""Shared fixtures: the generated models, loaded once per test session, and the runs of
+``compare`` that several modules read (each run once per session)."""
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses as dc
+import io
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -79,3 +84,59 @@ def mid_stance_walk():
     built.plant.set_initial_state(context, *gait_initial_state(built.plant, built.gait))
     simulator.AdvanceTo(0.17)
     return built.gait, built.plant, *built.plant.qv(context)
+
+
+@dc.dataclass
+class CompareRun:
+    """``drake-prosthesis compare`` as a user runs it: its exit code, what it printed,
+    the folder it wrote (``<out>/<scenario>``) and the runs ``simulate_variants``
+    returned inside it (in memory, before they were saved)."""
+
+    code: int
+    printed: str
+    folder: Path
+    results: dict
+
+
+def run_compare_cli(root: Path, scenario: str, steps: int) -> CompareRun:
+    """``compare --scenario SCENARIO --steps STEPS --out ROOT --no-progress`` through the
+    CLI; ``compare.simulate_variants`` is passed through unchanged, its answer kept."""
+    import drake_prosthesis.experiments.compare as compare
+    from drake_prosthesis.cli import main
+
+    returned: dict = {}
+    simulate_variants = compare.simulate_variants
+
+    def kept(*args, **kwargs):
+        results = simulate_variants(*args, **kwargs)
+        returned.update(results)
+        return results
+
+    with pytest.MonkeyPatch.context() as patch, \
+            contextlib.redirect_stdout(io.StringIO()) as printed:
+        patch.setattr(compare, "simulate_variants", kept)
+        code = main(["compare", "--scenario", scenario, "--steps", str(steps),
+                     "--out", str(root), "--no-progress"])
+    return CompareRun(code, printed.getvalue(), root / scenario, returned)
+
+
+#: The steps of the shared ``compare`` runs: paper-sim's 2 (the figures' and the
+#: notebook's runs), paper-hardware's 1.
+COMPARE_STEPS = {"paper-sim": 2, "paper-hardware": 1}
+
+
+@pytest.fixture(scope="session")
+def compare_paper_sim(tmp_path_factory) -> CompareRun:
+    """Every paper-sim variant over 2 steps, once per session: test_commands checks the
+    command, test_figures draws from its runs, test_notebooks' paper_reproduction
+    reads its saved runs, test_paper_sim the runs that fall before their 2nd step."""
+    return run_compare_cli(tmp_path_factory.mktemp("compare"), "paper-sim",
+                           COMPARE_STEPS["paper-sim"])
+
+
+@pytest.fixture(scope="session")
+def compare_paper_hardware(tmp_path_factory) -> CompareRun:
+    """Every paper-hardware variant and the N table's runs over 1 step, once per session:
+    test_commands checks the command, test_performance compares 2 workers against it."""
+    return run_compare_cli(tmp_path_factory.mktemp("compare"), "paper-hardware",
+                           COMPARE_STEPS["paper-hardware"])

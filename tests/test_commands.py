@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 
+from conftest import COMPARE_STEPS
 from drake_prosthesis.cli import main
 from drake_prosthesis.control.prosthesis_controller import Diagnostics, diagnostics_fields
 from drake_prosthesis.experiments.compare import (
@@ -21,26 +22,28 @@ from drake_prosthesis.experiments.reproduce import _saved_runs
 from drake_prosthesis.sim.simulation import SimulationResult
 
 
-def test_compare_runs_every_variant_and_reports_the_claims(tmp_path, capsys):
-    """paper-sim on one step: a table, the claims with PASS/FAIL, a log and summary per
-    variant and the figures; the exit code is 1 exactly when a claim fails."""
-    code = main(["compare", "--scenario", "paper-sim", "--steps", "1", "--out", str(tmp_path),
-                 "--no-progress"])
-    out = capsys.readouterr().out
-    folder = tmp_path / "paper-sim"
+def test_compare_runs_every_variant_and_reports_the_claims(compare_paper_sim, tmp_path):
+    """paper-sim on two steps (the session's run, ``conftest.compare_paper_sim``): a table,
+    the claims with PASS/FAIL, a log and summary per variant and the figures; the exit
+    code is 1 exactly when a claim fails."""
+    code, out, folder = (compare_paper_sim.code, compare_paper_sim.printed,
+                         compare_paper_sim.folder)
+    steps = COMPARE_STEPS["paper-sim"]
     data = json.loads((folder / "compare.json").read_text())
     variants = VARIANTS["paper-sim"]
+    assert list(compare_paper_sim.results) == list(variants)
     assert set(data["summaries"]) == set(variants)
     for name in variants:
         assert (folder / f"{name}.npz").stat().st_size > 0
         assert json.loads((folder / f"{name}.json").read_text())["controller"] == name
     claims = {c["text"]: c for c in data["claims"]}
-    assert claims["id-clf-qp-ff walks 1 steps"]["passed"]
+    assert claims[f"id-clf-qp-ff walks {steps} steps"]["passed"]
     assert claims["id-clf-qp-ff rms_stance_knee_deg <= 0.5"]["passed"]
-    assert not claims["id-clf-qp-fest walks 1 steps"]["passed"]
-    assert claims["id-clf-qp-fest-ri walks 1 steps"]["passed"]
+    assert not claims[f"id-clf-qp-fest walks {steps} steps"]["passed"]
+    assert claims[f"id-clf-qp-fest-ri walks {steps} steps"]["passed"]
     assert code == (0 if all(c["passed"] for c in data["claims"]) else 1) == 1
-    assert "[PASS] id-clf-qp-ff walks 1 steps" in out
+    assert f"[PASS] id-clf-qp-ff walks {steps} steps" in out
+    assert out.startswith((folder / "compare.txt").read_text())
     # C3 against both exact forces: F_f under the FL torque (-ff), and consistent with
     # the QP's own torque (-ffx); each with the RMS in Nm and the correlation.
     for ref in ("-ff", "-ffx"):
@@ -50,8 +53,8 @@ def test_compare_runs_every_variant_and_reports_the_claims(tmp_path, capsys):
     assert list(folder.glob("*.png")) or list(folder.glob("*.svg"))
     # reproduce's claims part, from the saved runs (C3 reads their torque logs), writes
     # what compare printed.
-    write_claims("paper-sim", _saved_runs(tmp_path, "paper-sim", list(variants)),
-                 tmp_path / "again", 1)
+    write_claims("paper-sim", _saved_runs(folder.parent, "paper-sim", list(variants)),
+                 tmp_path / "again", steps)
     assert (tmp_path / "again" / "compare.txt").read_text() == (folder / "compare.txt").read_text()
 
 
@@ -83,14 +86,11 @@ def test_torque_similarity_compares_stances_at_equal_phase():
     assert mid.samples == pytest.approx(630 / 2, abs=6)
 
 
-def test_compare_on_paper_hardware_prints_the_estimator_n_table(tmp_path, capsys):
-    """paper-hardware on one step: the N table has a column per N of ``N_TABLE`` (N = 10
-    is the main -fest-ri run) and a row per key; the N runs stay out of the claims and
-    the main table."""
-    main(["compare", "--scenario", "paper-hardware", "--steps", "1", "--out", str(tmp_path),
-          "--no-progress"])
-    out = capsys.readouterr().out
-    folder = tmp_path / "paper-hardware"
+def test_compare_on_paper_hardware_prints_the_estimator_n_table(compare_paper_hardware):
+    """paper-hardware on one step (the session's run, ``conftest.compare_paper_hardware``):
+    the N table has a column per N of ``N_TABLE`` (N = 10 is the main -fest-ri run) and a
+    row per key; the N runs stay out of the claims and the main table."""
+    out, folder = compare_paper_hardware.printed, compare_paper_hardware.folder
     assert out.startswith((folder / "compare.txt").read_text())
     table = (folder / "compare.txt").read_text()
     table = table[table.index("estimator N table"):].splitlines()
@@ -106,7 +106,8 @@ def test_compare_on_paper_hardware_prints_the_estimator_n_table(tmp_path, capsys
     assert one["rms_stance_knee_deg"] != ten["rms_stance_knee_deg"]   # N changes the run
     assert out.index("estimator N table") > out.index("[PASS]")
     assert "@N=" not in out[:out.index("estimator N table")]
-    names = list(variant_configs("paper-hardware", 1, estimator_ns=N_TABLE["paper-hardware"]))
+    names = list(variant_configs("paper-hardware", COMPARE_STEPS["paper-hardware"],
+                                 estimator_ns=N_TABLE["paper-hardware"]))
     # The report page: a row per claim, the provenance of every run's config.
     page = (folder / "index.html").read_text()
     claims = json.loads((folder / "compare.json").read_text())["claim_rows"]

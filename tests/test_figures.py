@@ -1,9 +1,12 @@
 """``drake-prosthesis figures`` (issue 6): the paper's Figs. 3, 4a, 4b, 5 and 6.
 
-One short paper-sim run of every controller (2 steps; id-clf-qp and -fest fall
-in the first step, and their figures are still drawn from what they logged)
-and a 4-iteration gait optimization for Fig. 3; then the same figures again
-from the logs that run saved (``--log-dir``).
+The runs are the session's ``compare --scenario paper-sim --steps 2``
+(``conftest.compare_paper_sim``: every controller; id-clf-qp and -fest fall in the
+first step, and their figures are still drawn from what they logged): ``figures``
+without ``--log-dir`` asks ``simulate_variants`` for exactly those runs (checked
+here; that call, and every variant in it, is compare's test's), saves them in
+compare's layout and draws them, with a 4-iteration gait optimization for Fig. 3;
+then ``figures --log-dir`` draws the same figures from the logs compare saved.
 """
 
 from __future__ import annotations
@@ -11,8 +14,10 @@ from __future__ import annotations
 import argparse
 import re
 
+import numpy as np
 import pytest
 
+from conftest import COMPARE_STEPS
 from drake_prosthesis.cli import main
 from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.experiments.compare import VARIANTS
@@ -39,9 +44,22 @@ def quick_gait(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def made(tmp_path_factory, quick_gait):
+def made(tmp_path_factory, quick_gait, compare_paper_sim):
+    """``figures``' own runs (``run_variants``) with ``simulate_variants`` answered by the
+    session's compare runs, for the same call: paper-sim, 2 steps, one worker."""
+    import drake_prosthesis.experiments.figures_command as figures_command
+
     out = tmp_path_factory.mktemp("figures")
-    results = run_variants("paper-sim", 2, out, progress=False)
+    asked = []
+
+    def compare_runs(scenario, steps, workers, progress, command):
+        asked.append((scenario, steps, workers, progress, command))
+        return dict(compare_paper_sim.results)
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(figures_command, "simulate_variants", compare_runs)
+        results = run_variants("paper-sim", COMPARE_STEPS["paper-sim"], out, progress=False)
+    assert asked == [("paper-sim", 2, 1, False, "figures")]
     return out, results, paper_figures(results, out, quick_gait, progress=False)
 
 
@@ -64,21 +82,27 @@ def test_figures_from_new_runs(made):
         assert (out / f"{name}.npz").stat().st_size > 0 and (out / f"{name}.json").exists()
 
 
-def test_figures_from_saved_logs_match_the_runs(made, tmp_path, quick_gait, capsys):
+def test_figures_from_saved_logs_match_the_runs(made, compare_paper_sim, tmp_path, quick_gait,
+                                               capsys):
     out, results, _ = made
-    loaded = load_results(out, "paper-sim")
-    assert list(loaded) == list(CONTROLLERS)
-    for name, r in results.items():
-        for key in ("steps_completed", "fell", "rms_stance_knee_deg"):
-            assert loaded[name].summary[key] == r.summary[key], (name, key)
-        assert (loaded[name].logs["u_s"] == r.logs["u_s"]).all()
+    for folder in (out, compare_paper_sim.folder):   # figures' layout is compare's
+        loaded = load_results(folder, "paper-sim")
+        assert list(loaded) == list(CONTROLLERS)
+        for name, r in results.items():
+            for key in ("steps_completed", "fell", "rms_stance_knee_deg"):
+                assert loaded[name].summary[key] == r.summary[key], (name, key)
+            assert loaded[name].logs.keys() == r.logs.keys()
+            for key, log in r.logs.items():
+                assert np.array_equal(loaded[name].logs[key], log), (name, key)
     again = tmp_path / "again"
-    assert main(["figures", "--log-dir", str(out), "--out", str(again), "--gait-config",
-                 str(quick_gait), "--no-progress"]) == 0
+    # compare's --out (its runs in paper-sim/), as a user passes it
+    assert main(["figures", "--log-dir", str(compare_paper_sim.folder.parent), "--out",
+                 str(again), "--gait-config", str(quick_gait), "--no-progress"]) == 0
     printed = capsys.readouterr().out
     for stem in EXPECTED_AXES:
         assert (again / f"{stem}.png").stat().st_size > 0 and (again / f"{stem}.pdf").exists()
         assert stem in printed
+        assert re.search(rf"{stem} +.*\({EXPECTED_AXES[stem]} axes\)", printed), stem
     assert re.search(r"id-clf-qp-ff +2 steps", printed)
 
 

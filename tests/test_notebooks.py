@@ -8,18 +8,56 @@ from pathlib import Path
 
 import pytest
 
+from conftest import COMPARE_STEPS
+
 nbformat = pytest.importorskip("nbformat")
 nbclient = pytest.importorskip("nbclient")
 
 NOTEBOOKS = Path(__file__).resolve().parent.parent / "notebooks"
 
 
-def _execute(name: str):
+def _execute(name: str, setup: str | None = None, check: str | None = None):
+    """Runs the notebook; ``setup``: code run first in its kernel, ``check``: code run
+    last (their cells print nothing and are dropped: the outputs are the notebook's)."""
     nb = nbformat.read(NOTEBOOKS / name, as_version=4)
+    if setup is not None:
+        nb.cells.insert(0, nbformat.v4.new_code_cell(setup))
+    if check is not None:
+        nb.cells.append(nbformat.v4.new_code_cell(check))
     client = nbclient.NotebookClient(nb, timeout=120, kernel_name="python3",
                                      resources={"metadata": {"path": str(NOTEBOOKS)}})
     client.execute()   # raises CellExecutionError on the first failing cell
+    for index, code in ((-1, check), (0, setup)):
+        if code is not None:
+            assert not nb.cells[index].outputs, nb.cells[index].outputs
+            del nb.cells[index]
     return nb
+
+
+#: Run first in paper_reproduction's kernel: ``compare.simulate_variants`` answers the
+#: notebook's call (paper-sim, its 2 steps, one worker, no extra runs) with the runs the
+#: session's ``compare --scenario paper-sim --steps 2`` saved (``load_results``; the
+#: round trip is test_figures'); any other call runs as it would. ``SERVED`` counts the
+#: calls answered.
+SAVED_COMPARE_RUNS = """
+import drake_prosthesis.experiments.compare as _compare
+from drake_prosthesis.experiments.figures_command import load_results as _load_results
+
+_simulate_variants, SERVED = _compare.simulate_variants, []
+
+
+def _saved_runs(scenario, steps, workers=1, progress=True, command="compare", rate_hz=None,
+                estimator_ns=()):
+    if (scenario, steps, workers, rate_hz, tuple(estimator_ns)) == ("paper-sim", {steps}, 1,
+                                                                    None, ()):
+        SERVED.append(scenario)
+        return _load_results({folder!r}, scenario)
+    return _simulate_variants(scenario, steps, workers, progress, command, rate_hz,
+                              estimator_ns)
+
+
+_compare.simulate_variants = _saved_runs
+"""
 
 
 def _outputs(nb) -> tuple[str, int]:
@@ -51,8 +89,14 @@ def test_quickstart_walks_two_steps_plots_and_writes_a_replay():
     assert m and Path(m.group(1)).is_file() and int(m.group(2)) > 100
 
 
-def test_paper_reproduction_shows_the_table_claims_and_figures():
-    text, images = _outputs(_execute("paper_reproduction.ipynb"))
+def test_paper_reproduction_shows_the_table_claims_and_figures(compare_paper_sim):
+    """The notebook's own code (``run_compare``: the logs, claims and figures it writes,
+    the table and claims it prints, the figures it shows) on the session's paper-sim runs
+    (its ``run_compare`` call is compare's: ``conftest.compare_paper_sim``)."""
+    setup = SAVED_COMPARE_RUNS.format(steps=COMPARE_STEPS["paper-sim"],
+                                      folder=str(compare_paper_sim.folder))
+    nb = _execute("paper_reproduction.ipynb", setup, check="assert SERVED == ['paper-sim']")
+    text, images = _outputs(nb)
     table = text.splitlines()
     assert all(name in table[0] for name in ("pd", "id-clf-qp", "id-clf-qp-ff",
                                               "id-clf-qp-fest"))

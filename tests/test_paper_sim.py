@@ -16,22 +16,36 @@ import math
 import numpy as np
 import pytest
 
+from conftest import COMPARE_STEPS
 from drake_prosthesis.cli import main
 from drake_prosthesis.experiments.compare import MID_STANCE, VARIANTS, stance_torque_similarity
 from drake_prosthesis.sim.scenarios import load_scenario
 from drake_prosthesis.sim.simulation import simulate
 
 STEPS = 20
-#: The paper's QP variants and -fest-ri, run for 20 steps here (no test here reads a PD
-#: walk: PD's rows are compare's and the figures' tests'); the other force sources
-#: (issue 16) have their own tests and compare's 1-step test.
-WALKS = ("id-clf-qp", "id-clf-qp-ff", "id-clf-qp-fest", "id-clf-qp-fest-ri")
+#: The variants that walk at 1 kHz, run for 20 steps here: the exact-force oracle and
+#: paper-sim's default -fest-ri (C1-C4 at the README's scenario). No test here reads a
+#: PD walk (PD's rows are compare's and the figures' tests'); the other force sources
+#: (issue 16) have their own tests and compare's 2-step test.
+WALKS = ("id-clf-qp-ff", "id-clf-qp-fest-ri")
+#: The paper's variants that fall in their first step at 1 kHz (the force-blind QP and
+#: -fest): a run that falls before its step limit is the same run whatever the limit
+#: (the limit only ends a run: ``simulation._stop_monitor``), so their runs are those of
+#: the session's ``compare --steps 2`` (``conftest.compare_paper_sim``), which each test
+#: reading one checks fell before its 2nd step.
+FALL = ("id-clf-qp", "id-clf-qp-fest")
 
 
 @pytest.fixture(scope="module")
-def runs():
-    return {name: simulate(load_scenario("paper-sim", controller=name, steps=STEPS))
-            for name in WALKS}
+def runs(compare_paper_sim):
+    walks = {name: simulate(load_scenario("paper-sim", controller=name, steps=STEPS))
+             for name in WALKS}
+    return {**walks, **{name: compare_paper_sim.results[name] for name in FALL}}
+
+
+def _fell_early(run) -> bool:
+    """Fell before the shared 2-step runs' limit: the run a 20-step one would be."""
+    return run.fell and run.summary["steps_completed"] < COMPARE_STEPS["paper-sim"]
 
 
 def test_exact_force_controller_walks_20_steps(runs):
@@ -45,6 +59,7 @@ def test_exact_force_tracks_practically_exactly(runs):
 
 
 def test_force_blind_qp_tracks_terribly(runs):
+    assert _fell_early(runs["id-clf-qp"])
     blind, ff = runs["id-clf-qp"].summary, runs["id-clf-qp-ff"].summary
     assert blind["fell"] or blind["rms_stance_knee_deg"] >= 5 * ff["rms_stance_knee_deg"]
 
@@ -87,6 +102,7 @@ def test_unknown_controller_lists_the_valid_ones(capsys):
 
 
 def test_summary_keys_are_stable(runs):
+    assert _fell_early(runs["id-clf-qp-fest"])
     s = runs["id-clf-qp-fest"].summary
     for key in ("steps_completed", "fell", "real_time_factor", "rms_stance_knee_deg",
                 "rms_tracking_deg", "torque_effort", "clf_condition_met_fraction",
@@ -101,6 +117,7 @@ def test_measured_clf_decrease_tells_walking_from_falling(runs):
     falls scores 1.0 on it); the measured tick-to-tick decrease of V does not:
     ID-CLF-QP+F_f meets the rate on most QP ticks (0.69), the force-blind
     ID-CLF-QP almost never (0.008)."""
+    assert _fell_early(runs["id-clf-qp"])
     ff, blind = runs["id-clf-qp-ff"].summary, runs["id-clf-qp"].summary
     assert ff["clf_closed_loop_met_fraction"] >= 0.5
     assert blind["clf_closed_loop_met_fraction"] <= 0.1
@@ -132,21 +149,24 @@ def test_reflected_inertia_controller_walks_at_1khz(runs):
     assert s["force_estimate_nrmse_same_tick"] <= 0.1
 
 
-@pytest.fixture(scope="module")
-def ffx_run():
-    """-ffx over 6 steps (its QP is slower for OSQP; its stances pair with -ff's first)."""
-    return simulate(load_scenario("paper-sim", controller="id-clf-qp-ffx", steps=6))
-
-
-def test_exact_force_consistent_with_the_qps_torque_gives_the_papers_torque(runs, ffx_run):
+def test_exact_force_consistent_with_the_qps_torque_gives_the_papers_torque(runs,
+                                                                         compare_paper_sim):
     """-ffx (F_f(u_s) of the QP's own torque) walks as -ff does, with the same stance
     torque (the paper's F_f under the feedback-linearizing torque is already the one
     the QP's torque produces when the QP reaches ÿ = ν); so C3 of -fest-ri reads the
-    same against either: mid-stance within 10 % and correlated >= 0.99."""
-    ff, ffx = runs["id-clf-qp-ff"], ffx_run
-    assert not ffx.fell and ffx.summary["steps_completed"] >= 6
+    same against either: mid-stance within 10 % and correlated >= 0.99.
+
+    -ffx's run is the session's 2-step one (``conftest.compare_paper_sim``; its QP is
+    the slowest for OSQP): its one whole stance pairs with the first of -ff's and
+    -fest-ri's 20-step runs. The claim is a property of each tick (the two forces give
+    one torque wherever the QP reaches ÿ = ν), and one stance has every phase
+    0 ≤ τ ≤ 1 of it; -fest-ri's C3 over all 10 stances is against -ff."""
+    ff, ffx = runs["id-clf-qp-ff"], compare_paper_sim.results["id-clf-qp-ffx"]
+    steps = COMPARE_STEPS["paper-sim"]
+    assert not ffx.fell and ffx.summary["steps_completed"] >= steps
     assert ffx.summary["rms_stance_knee_deg"] <= 0.5
     assert stance_torque_similarity(ff, ffx, MID_STANCE).relative <= 0.01
     for ref in (ff, ffx):
         c3 = stance_torque_similarity(ref, runs["id-clf-qp-fest-ri"], MID_STANCE)
         assert c3.relative <= 0.1 and c3.correlation >= 0.99
+    assert stance_torque_similarity(ff, runs["id-clf-qp-fest-ri"]).stances == STEPS // 2

@@ -12,7 +12,7 @@ import json
 import numpy as np
 import pytest
 
-from conftest import random_state
+from conftest import COMPARE_STEPS, random_state
 from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.plant.constraints import stack
 from drake_prosthesis.plant.hybrid_plant import (
@@ -182,15 +182,19 @@ def _results(summary: dict) -> str:
                       sort_keys=True)
 
 
-def test_compare_on_two_workers_gives_the_runs_of_one_after_another():
+def test_compare_on_two_workers_gives_the_runs_of_one_after_another(compare_paper_hardware):
     """``compare --workers 2``: every variant's summary and logs as with one worker
-    (bit for bit, but for the wall-clock fields), in the same order."""
+    (bit for bit, but for the wall-clock fields), in the same order. One worker's runs
+    are those the session's ``compare --scenario paper-hardware --steps 1`` made
+    (``conftest.compare_paper_hardware``: ``simulate_variants`` on one worker, then the
+    N table's runs, which stay out of this comparison)."""
     from drake_prosthesis.control.prosthesis_controller import Diagnostics
-    from drake_prosthesis.experiments.compare import VARIANTS, simulate_variants
+    from drake_prosthesis.experiments.compare import VARIANTS, is_n_variant, simulate_variants
 
     timing = Diagnostics._fields.index("qp_solve_us")
-    serial = simulate_variants("paper-hardware", 1, workers=1, progress=False)
-    parallel = simulate_variants("paper-hardware", 1, workers=2, progress=False)
+    serial = {k: r for k, r in compare_paper_hardware.results.items() if not is_n_variant(k)}
+    parallel = simulate_variants("paper-hardware", COMPARE_STEPS["paper-hardware"], workers=2,
+                                 progress=False)
     assert list(serial) == list(parallel) == list(VARIANTS["paper-hardware"])
     for name, a in serial.items():
         b = parallel[name]
