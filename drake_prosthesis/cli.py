@@ -10,6 +10,7 @@
     drake-prosthesis rate-analysis [--scenario paper-sim] [--measure] [--steps 4] [--out FILE]
     drake-prosthesis stability [--scenario S] [--controller C] [--steps-to-converge K] [--out DIR]
     drake-prosthesis stability-report DIR
+    drake-prosthesis stability-continuation --parameter P --values A,B,.. [stability options]
     drake-prosthesis sweep SPEC.yaml [--workers N | --scheduler ADDRESS] [--resume] [--out DIR]
     drake-prosthesis sweep-report RESULTS [--out DIR]
     drake-prosthesis reproduce [--out DIR] [--workers N] [--quick]
@@ -102,6 +103,12 @@ def _parser() -> argparse.ArgumentParser:
                           "and the prediction check"))
     add_stability_report_arguments(sub.add_parser(
         "stability-report", help="the stability results' table and eigenvalue plot"))
+    from drake_prosthesis.experiments.stability_command import (
+        add_continuation_arguments as add_stability_continuation_arguments,
+    )
+    add_stability_continuation_arguments(sub.add_parser(
+        "stability-continuation", help="a stride-map fixed point followed in one parameter: "
+                                       "|lambda_max| per value, the check past |lambda| = 1"))
 
     from drake_prosthesis.gait_design.command import add_arguments as add_gait_arguments
     add_gait_arguments(sub.add_parser(
@@ -273,6 +280,12 @@ def _stability_report(args) -> int:
     return run_report(args)
 
 
+def _stability_continuation(args) -> int:
+    from drake_prosthesis.experiments.stability_command import run_continuation
+
+    return run_continuation(args)
+
+
 def _reproduce(args) -> int:
     from drake_prosthesis.experiments.reproduce import run
 
@@ -300,7 +313,8 @@ def _sweep_report(args) -> int:
 COMMANDS = {"simulate": _simulate, "compare": _compare, "models": _models, "diagram": _diagram,
             "gait": _gait, "figures": _figures, "robustness": _robustness,
             "rate-analysis": _rate_analysis, "force-sources": _force_sources,
-            "stability": _stability, "stability-report": _stability_report, "sweep": _sweep,
+            "stability": _stability, "stability-report": _stability_report,
+            "stability-continuation": _stability_continuation, "sweep": _sweep,
             "sweep-report": _sweep_report, "reproduce": _reproduce, "report": _report}
 
 

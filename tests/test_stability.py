@@ -14,6 +14,7 @@ from drake_prosthesis.experiments.stability import (
     StabilityOptions,
     jacobian,
     newton_fixed_point,
+    regression_jacobian,
     scaled_residual,
 )
 
@@ -37,12 +38,14 @@ class AnalyticMap:
         block[1:3, 1:3] = np.array([[0.5, 0.3], [-0.3, 0.5]])
         T = rng.normal(size=(4, 4)) + 3 * np.eye(4)
         self.A = T @ block @ np.linalg.inv(T)
+        self.T = T
         self.xi_star = np.array([0.1, -0.2, 1.5, 3.0])
+        self.c = 0.05
         self.coords = _Coords(4)
 
     def __call__(self, xi):
         d = xi - self.xi_star
-        return self.xi_star + self.A @ d + 0.05 * (d @ d) * np.ones(4)
+        return self.xi_star + self.A @ d + self.c * (d @ d) * np.ones(4)
 
 
 def test_newton_and_jacobian_recover_a_known_fixed_point_and_eigenvalues():
@@ -134,3 +137,131 @@ class _Counted:
     def __call__(self, xi):
         self.calls += 1
         return self.P(xi)
+
+
+class RoughMap(AnalyticMap):
+    """The analytic map plus a piecewise-constant offset: constant on cells of side
+    ``cell`` (scaled units) with a pseudo-random value in ±``size`` per coordinate —
+    the shape of a sampled controller's roughness (an impact crossing a tick moves
+    the held torque by a period: the map jumps, and is flat between the jumps)."""
+
+    def __init__(self, lam_max: float = 0.9, size: float = 0.02, cell: float = 0.02):
+        super().__init__(lam_max)
+        self.size, self.cell = size, cell
+        self.c = 0.005  # mildly curved: the jumps, not the curvature, are the test
+        # An orthogonal change of basis in scaled units: the eigenvalues as
+        # sensitive to J's scaled entries as the entries are to the noise (a
+        # non-normal A would amplify them).
+        block = np.linalg.solve(self.T, self.A @ self.T)
+        Q, _ = np.linalg.qr(np.random.default_rng(5).normal(size=(4, 4)))
+        S = np.diag(self.coords.scales())
+        self.A = S @ Q @ block @ Q.T @ np.linalg.inv(S)
+
+    def __call__(self, xi):
+        cell = np.floor(np.asarray(xi) / self.coords.scales() / self.cell).astype(np.int64)
+        seed = int(abs(hash(tuple(cell.tolist()))) % (2**32))
+        jump = np.random.default_rng(seed).uniform(-1, 1, len(xi)) * self.size
+        return super().__call__(xi) + jump * self.coords.scales()
+
+
+def test_regression_jacobian_recovers_eigenvalues_through_piecewise_constant_noise():
+    """At ξ* of a map that jumps by up to 0.02 (scaled) every 0.02: central
+    differences at h = 0.01 straddle a jump in every column and their eigenvalues
+    are wrong by more than 0.3; the least-squares fit over 48 samples at radius
+    0.2 recovers them within 0.05 and its residual measures the jumps."""
+    P = RoughMap()
+    xi = P.xi_star
+    true = np.sort(np.abs(P.lam))
+    central = np.sort(np.abs(np.linalg.eigvals(jacobian(P, xi, 1e-2))))
+    assert np.abs(central - true).max() > 0.3, central
+    info, noise = {}, []
+    J = regression_jacobian(P, xi, 0.2, samples=48, seed=1, image=P(xi), noise=noise,
+                            info=info)
+    lam = np.linalg.eigvals(J)
+    assert np.sort(np.abs(lam)) == pytest.approx(true, abs=0.05)
+    assert np.sort_complex(lam) == pytest.approx(np.sort_complex(P.lam), abs=0.06)
+    # The fit's residual is the jumps' size (uniform in ±0.02 per coordinate: rms
+    # 0.02 / √3 each, 4 coordinates), and the fitted P(ξ*) is ξ* within it.
+    assert 0.5 * 0.023 < info["fit_residual_rms_scaled"] < 1.5 * 0.023
+    assert noise == [info["fit_residual_rms_scaled"]]
+    assert info["fitted_residual_scaled"] < 0.03
+    lo, _, hi = info["lambda_max_bootstrap_5_50_95"]
+    assert lo < 0.9 + 0.05 and hi > 0.9 - 0.05
+
+
+def test_regression_jacobian_leaves_out_samples_that_fall():
+    from drake_prosthesis.experiments.return_map import WalkerFell
+
+    class Falling(AnalyticMap):
+        def __call__(self, xi):
+            if (xi - self.xi_star)[0] > 0.15:
+                raise WalkerFell("fell")
+            return super().__call__(xi)
+
+    P = Falling()
+    P.c = 0.0  # affine: any cloud that walks gives A exactly
+    info = {}
+    J = regression_jacobian(P, P.xi_star, 0.2, samples=40, seed=2, info=info)
+    assert info["samples_fell"] > 0
+    assert info["samples_used"] == 40 - info["samples_fell"]
+    assert np.allclose(J, P.A, atol=1e-9)
+    assert info["fit_residual_rms_scaled"] < 1e-9
+
+
+@pytest.mark.parametrize("trust", [np.inf, 0.3])
+def test_newton_trust_radius_and_falling_trials_from_a_wrong_cached_jacobian(trust):
+    """A cached Jacobian whose dominant eigenvalue is 0.99 where the map's is 0.9
+    sends the first Newton step 10x too far (2.5 scaled from 0.2), into a region
+    where the stride falls: without a trust radius the fallen trials count as
+    failed ones (halved: 2.5, 1.3 fall, 0.6 walks); with a trust radius of 0.3 no
+    step is longer and none falls. Either way Broyden's updates reach ξ*."""
+    from drake_prosthesis.experiments.return_map import WalkerFell
+
+    class Falling(AnalyticMap):
+        def __call__(self, xi):
+            if np.linalg.norm((xi - self.xi_star) / self.coords.scales()) > 0.6:
+                raise WalkerFell("fell")
+            return super().__call__(xi)
+
+    P = Falling()
+    lam, V = np.linalg.eig(P.A)
+    k = int(np.argmax(np.abs(lam)))
+    W = np.linalg.inv(V)
+    wrong = P.A + (0.99 - 0.9) * np.real(np.outer(V[:, k], W[k]))
+    assert np.abs(np.linalg.eigvals(wrong)).max() == pytest.approx(0.99)
+    v = np.real(V[:, k])
+    xi0 = P.xi_star + 0.2 * v / np.linalg.norm(v / P.coords.scales())
+    options = StabilityOptions(step=1e-4, newton_iterations=12, tolerance=1e-8,
+                               max_newton_step=trust, polish=0)
+    logs = []
+    xi, _, r, *_ = newton_fixed_point(P, xi0, P(xi0), options, log=logs.append,
+                                      initial_jacobian=wrong)
+    assert r < 1e-8 and np.allclose(xi, P.xi_star, atol=1e-7)
+    fell = [s for s in logs if "fell" in s]
+    steps = [float(s.split(", step ")[1].split()[0]) if ", step " in s
+             else float(s.split(": step ")[1].split()[0]) for s in logs
+             if s.startswith("  Newton ") and "step " in s]
+    if np.isinf(trust):
+        assert len(fell) == 2 and steps[0] > 2.0
+    else:
+        assert not fell and max(steps) <= trust + 1e-9
+
+
+def test_continuation_parameter_and_crossing():
+    """``set_parameter`` sets a dotted config field (a bad path is a UserError), and
+    the crossing of |λ_max| = 1 is interpolated between the two values around it."""
+    from drake_prosthesis.common.errors import UserError
+    from drake_prosthesis.experiments.continuation import crossing, set_parameter
+    from drake_prosthesis.sim.scenarios import load_scenario
+
+    config = load_scenario("paper-sim", controller="id-clf-qp-ff")
+    set_parameter(config, "human.kd", 2.5)
+    assert config.human.kd == 2.5
+    for bad in ("human.kdx", "nothing.kd", "human"):
+        with pytest.raises(UserError):
+            set_parameter(config, bad, 1.0)
+    points = [{"value": 4.0, "lambda_max": 0.8}, {"value": 2.0, "lambda_max": 0.9},
+              {"value": 1.0, "lambda_max": 1.1}]
+    c = crossing(points)
+    assert c["between"] == [2.0, 1.0] and c["value_interpolated"] == pytest.approx(1.5)
+    assert crossing(points[:2]) is None

@@ -194,6 +194,7 @@ class ReturnMap:
         self.simulator.set_monitor(self._monitor)
         self.evaluations = 0
         self.last_crossing: Crossing | None = None
+        self._memo: dict[bytes, Crossing] = {}
 
     def _monitor(self, context):
         h = self.plant.hybrid(self.plant.GetMyContextFromRoot(context))
@@ -262,7 +263,14 @@ class ReturnMap:
                         int(self.plant.hybrid(plant_context).steps), t_mid, prior)
 
     def __call__(self, xi: np.ndarray) -> np.ndarray:
-        """P(ξ): one stride from ξ, restarted on Σ."""
+        """P(ξ): one stride from ξ, restarted on Σ (deterministic: a ξ already
+        evaluated returns its stride again without simulating it)."""
+        key = np.asarray(xi, dtype=float).tobytes() + (
+            b"" if self.held_prior is None else np.asarray(self.held_prior, float).tobytes())
+        if key in self._memo:
+            self.last_crossing = self._memo[key]
+            return self.last_crossing.xi.copy()
         self.start(xi)
         self.last_crossing = self.advance_strides(1)[0]
-        return self.last_crossing.xi
+        self._memo[key] = self.last_crossing
+        return self.last_crossing.xi.copy()

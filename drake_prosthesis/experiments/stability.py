@@ -35,6 +35,9 @@ from drake_prosthesis.experiments.return_map import Crossing, ReturnMap, WalkerF
 from drake_prosthesis.sim.scenarios import ScenarioConfig
 from drake_prosthesis.sim.simulation import gait_initial_state
 
+#: ``StabilityOptions.jacobian``: how ∂P/∂ξ is estimated.
+JACOBIANS = ("central", "forward", "regression")
+
 
 @dc.dataclass
 class StabilityOptions:
@@ -55,15 +58,31 @@ class StabilityOptions:
     #: Strides of the prediction check (0: none), and the perturbation's scaled size.
     validate_strides: int = 6
     validate_size: float = 5e-2
+    #: Newton's trust radius: a step longer than this (scaled) is shortened to it.
+    max_newton_step: float = math.inf
+    #: How ∂P/∂ξ is estimated: "central" differences at ±``step``, or "regression":
+    #: a least-squares affine fit over ``samples`` points at radius ``step`` (``jacobian``).
+    jacobian: str = "central"
+    #: The regression's samples (0: 3 per coordinate) and its random seed.
+    samples: int = 0
+    seed: int = 0
 
     def validate(self) -> None:
-        if self.steps_to_converge < 2 or self.steps_to_converge % 2:
+        if self.steps_to_converge < 0 or self.steps_to_converge % 2:
             raise UserError("--steps-to-converge must be an even number >= 2 (the section is "
-                            f"the start of a prosthesis stance), not {self.steps_to_converge}")
+                            f"the start of a prosthesis stance; 0 with --start-from: no run), "
+                            f"not {self.steps_to_converge}")
         if not self.step > 0 or not self.validate_size > 0 or not self.tolerance > 0:
             raise UserError("--step, the validation size and the tolerance must be > 0")
         if self.newton_iterations < 0 or self.validate_strides < 0:
             raise UserError("--newton-iterations and --validate-strides must be >= 0")
+        if not self.max_newton_step > 0:
+            raise UserError(f"--max-newton-step must be > 0, not {self.max_newton_step}")
+        if self.jacobian not in JACOBIANS:
+            raise UserError(f"--jacobian must be one of {', '.join(JACOBIANS)}, "
+                            f"not '{self.jacobian}'")
+        if self.samples < 0:
+            raise UserError(f"--samples must be >= 0 (0: 3 per coordinate), not {self.samples}")
 
 
 @dc.dataclass
@@ -158,6 +177,126 @@ def jacobian(P, xi: np.ndarray, step: float, image: np.ndarray | None = None,
     return J
 
 
+def regression_jacobian(P, xi: np.ndarray, radius: float, samples: int = 0, seed: int = 0,
+                        image: np.ndarray | None = None, noise: list | None = None,
+                        info: dict | None = None) -> np.ndarray:
+    """∂P/∂ξ as the least-squares affine fit P(ξ + d) ≈ a + J d over a cloud of points
+    at the scaled radius ``radius`` around ξ (and ξ itself, with ``image`` = P(ξ)).
+
+    For a map that is only piecewise smooth — a sampled controller's ticks make P
+    jump by up to ~0.05 (scaled) when an impact crosses a tick, ``docs/stability.md``
+    — a central difference at a step near the jumps' spacing is a difference of two
+    jumps; the fit averages them: with residual σ per coordinate over N samples at
+    radius r in n coordinates, the error of an entry of J is about σ √n / (r √N),
+    shrinking with r and N where a central difference's is σ / h at any N.
+
+    The cloud: ``samples`` points (0: 3 per coordinate), antithetic pairs ±r u of
+    random unit directions u (scaled units; the pairs cancel the map's quadratic
+    term in J as a central difference does). A sample whose stride falls is left
+    out (counted). ``noise`` (a list) receives the fit's rms residual (scaled):
+    what the affine model misses over the cloud, the analogue of the central
+    difference's step noise. ``info`` receives the fit's residual, the entries'
+    standard errors, the fitted P(ξ), a bootstrap of |λ_max| over the samples, and
+    the fixed point of the affine model.
+    """
+    scales = P.coords.scales()
+    n = len(xi)
+    count = samples or 3 * n
+    if count < n + 2:
+        raise UserError(f"--samples must exceed the coordinates + 1 ({n + 1}), not {count}")
+    rng = np.random.default_rng(seed)
+    dirs = []
+    while len(dirs) < count:
+        u = rng.normal(size=n)
+        u /= np.linalg.norm(u)
+        dirs.extend([u, -u])
+    dirs = np.array(dirs[:count])
+    X, Y, dropped = [], [], 0
+    if image is not None:
+        X.append(np.zeros(n))
+        Y.append((image - xi) / scales)
+    for u in dirs:
+        d = radius * u * scales
+        try:
+            y = P(xi + d)
+        except WalkerFell:
+            dropped += 1
+            continue
+        X.append(d / scales)
+        Y.append((y - xi) / scales)
+    X, Y = np.array(X), np.array(Y)
+    if len(X) < n + 2:
+        raise WalkerFell(f"the regression Jacobian has {len(X)} samples that walked "
+                         f"({dropped} fell), fewer than the {n + 2} it needs")
+    A = np.hstack([np.ones((len(X), 1)), X])
+    B, *_ = np.linalg.lstsq(A, Y, rcond=None)
+    R = Y - A @ B
+    dof = len(X) - (n + 1)
+    sigma = np.sqrt((R**2).sum(axis=0) / dof)
+    cov = np.linalg.inv(A.T @ A)
+    se = np.outer(np.sqrt(np.diag(cov))[1:], sigma).T  # se[i, j] of Js[i, j]
+    Js = B[1:].T
+    J = np.diag(scales) @ Js @ np.diag(1 / scales)
+    rms = float(np.sqrt((R**2).sum(axis=1).mean()))
+    if noise is not None:
+        noise.append(rms)
+    if info is not None:
+        boot = []
+        for _ in range(200):
+            idx = rng.integers(0, len(X), len(X))
+            Bb, *_ = np.linalg.lstsq(A[idx], Y[idx], rcond=None)
+            boot.append(float(np.abs(np.linalg.eigvals(Bb[1:].T)).max()))
+        fitted = xi + B[0] * scales
+        try:
+            offset = np.linalg.solve(np.eye(n) - Js, B[0])
+            affine_star = (xi + offset * scales).tolist()
+            affine_offset = float(np.linalg.norm(offset))
+        except np.linalg.LinAlgError:
+            affine_star, affine_offset = None, math.inf
+        info.update(
+            method="regression", radius_scaled=radius, samples=int(count),
+            samples_used=int(len(X)), samples_fell=int(dropped),
+            fit_residual_rms_scaled=rms, fit_sigma_scaled=sigma.tolist(),
+            signal_rms_scaled=float(np.sqrt(((X @ Js.T)**2).sum(axis=1).mean())),
+            jacobian_se_scaled_max=float(se.max()),
+            jacobian_se_scaled=se.tolist(),
+            fitted_image=fitted.tolist(),
+            fitted_residual_scaled=float(np.linalg.norm(B[0])),
+            lambda_max_bootstrap_5_50_95=np.percentile(boot, [5, 50, 95]).tolist(),
+            affine_fixed_point=affine_star, affine_fixed_point_offset_scaled=affine_offset)
+    return J
+
+
+def estimate_jacobian(P, xi: np.ndarray, options: StabilityOptions,
+                      image: np.ndarray | None = None, noise: list | None = None,
+                      info: dict | None = None) -> np.ndarray:
+    """∂P/∂ξ(ξ) by ``options.jacobian`` ("central" or "regression")."""
+    if options.jacobian == "regression":
+        return regression_jacobian(P, xi, options.step, options.samples, options.seed,
+                                   image, noise, info)
+    if options.jacobian == "forward":
+        return forward_jacobian(P, xi, options.step, image, noise)
+    return jacobian(P, xi, options.step, image, noise)
+
+
+def forward_jacobian(P, xi: np.ndarray, step: float, image: np.ndarray | None = None,
+                     noise: list | None = None) -> np.ndarray:
+    """∂P/∂ξ by forward differences (P(ξ + h e_i) − P(ξ)) / h: half the strides of a
+    central difference, an error of the map's curvature × h (a continuation's
+    tracking; a certificate's Jacobian is the central one). ``noise`` receives NaN
+    (no second difference to measure it by)."""
+    image = P(xi) if image is None else image
+    h = step * P.coords.scales()
+    J = np.zeros((len(xi), len(xi)))
+    for i in range(len(xi)):
+        e = np.zeros(len(xi))
+        e[i] = h[i]
+        J[:, i] = (P(xi + e) - image) / h[i]
+    if noise is not None:
+        noise.append(math.nan)
+    return J
+
+
 def broyden_update(J: np.ndarray, dxi: np.ndarray, dimage: np.ndarray,
                    scales: np.ndarray) -> np.ndarray:
     """Broyden's rank-one update of ∂P/∂ξ (in scaled units) so that J dξ = dP along
@@ -170,7 +309,8 @@ def broyden_update(J: np.ndarray, dxi: np.ndarray, dimage: np.ndarray,
 
 
 def newton_fixed_point(P, xi0: np.ndarray, image: np.ndarray, options: StabilityOptions,
-                       log=print, info: dict | None = None
+                       log=print, info: dict | None = None,
+                       initial_jacobian: np.ndarray | None = None
                        ) -> tuple[np.ndarray, np.ndarray, float, int, np.ndarray, str, np.ndarray]:
     """Newton on P(ξ) − ξ = 0 from ξ₀, damped (a step is halved until the residual
     falls), its Jacobian the central difference at ξ₀ updated by Broyden's rank-one
@@ -186,10 +326,20 @@ def newton_fixed_point(P, xi0: np.ndarray, image: np.ndarray, options: Stability
     was taken ("xi0", or "xi_star"), and ∂P/∂ξ(ξ₀). ``info`` (a dict) receives
     the residual history, the Jacobians' step noise (``jacobian``) and the
     polish's moves.
+
+    ``initial_jacobian``: ∂P/∂ξ(ξ₀) already known (a cached result's, or the last
+    fixed point's in a continuation): Newton starts with it instead of estimating
+    one. A step longer than ``options.max_newton_step`` (scaled) is shortened to it
+    (a trust radius: near |λ| = 1 the linear model's step is ~1/(1 − λ) times the
+    residual); a trial whose stride falls counts as a failed trial (halved).
     """
     scales = P.coords.scales()
     noise: list = []
-    J = J0 = jacobian(P, xi0, options.step, image, noise)
+    fit: dict = {}
+    if initial_jacobian is not None:
+        J = J0 = np.asarray(initial_jacobian, dtype=float)
+    else:
+        J = J0 = estimate_jacobian(P, xi0, options, image, noise, fit)
     at = "xi0"
     xi, r, it = xi0.copy(), scaled_residual(P, xi0, image), 0
     history = [r]
@@ -199,9 +349,20 @@ def newton_fixed_point(P, xi0: np.ndarray, image: np.ndarray, options: Stability
         while r > options.tolerance and done < iterations:
             done += 1
             step = -np.linalg.solve(J - np.eye(len(xi)), image - xi)
+            length = float(np.linalg.norm(step / scales))
+            if length > options.max_newton_step:
+                step = step * (options.max_newton_step / length)
+            trial_r = math.inf
             for _ in range(4):  # damped: halve the step until the residual falls
                 trial = xi + step
-                trial_image = P(trial)
+                try:
+                    trial_image = P(trial)
+                except WalkerFell as e:
+                    log(f"  Newton {len(history)}: step {np.linalg.norm(step / scales):.3g}"
+                        f" fell ({e}); halved")
+                    trial_r = math.inf
+                    step = step / 2
+                    continue
                 trial_r = scaled_residual(P, trial, trial_image)
                 log(f"  Newton {len(history)}: residual {trial_r:.3g} (scaled), "
                     f"step {np.linalg.norm(step / scales):.3g}")
@@ -221,8 +382,9 @@ def newton_fixed_point(P, xi0: np.ndarray, image: np.ndarray, options: Stability
                                        options.broyden)
     moved = float(np.linalg.norm((xi - xi0) / scales))
     polish_moves = []
-    if moved > options.step:
-        J = jacobian(P, xi, options.step, image, noise)
+    if moved > options.step or (initial_jacobian is not None and not noise):
+        fit = {}
+        J = estimate_jacobian(P, xi, options, image, noise, fit)
         at = "xi_star"
         if options.polish:
             before = xi.copy()
@@ -233,7 +395,10 @@ def newton_fixed_point(P, xi0: np.ndarray, image: np.ndarray, options: Stability
         f"residual {r:.3g}; the Jacobian's step noise {noise[-1]:.3g}")
     if info is not None:
         info.update(residual_history=history, jacobian_step_noise=noise,
-                    polish_moved_scaled=polish_moves)
+                    polish_moved_scaled=polish_moves, jacobian_method=options.jacobian,
+                    moved_scaled=moved)
+        if fit:
+            info["regression"] = fit
     return xi, image, r, it, J, at, J0
 
 
@@ -248,31 +413,52 @@ def converged_crossing(P: ReturnMap, steps: int) -> tuple[Crossing, list[float]]
 
 
 def certify(config: ScenarioConfig, options: StabilityOptions,
-            log=print, start_from: np.ndarray | None = None) -> Certificate:
+            log=print, start_from: np.ndarray | None = None,
+            initial_jacobian: np.ndarray | None = None,
+            return_map: ReturnMap | None = None) -> Certificate:
     """Fixed point, Jacobian and eigenvalues of the scenario's stride map (module doc).
 
     ``start_from``: a cached ξ* (a previous certificate's) to start Newton from
     instead of the run's crossing; the run from the orbit is still made (its
-    strides and, with ``prior="held"``, the prior it holds).
+    strides and, with ``prior="held"``, the prior it holds) unless
+    ``options.steps_to_converge`` is 0. ``initial_jacobian``: ∂P/∂ξ at
+    ``start_from`` already known (``newton_fixed_point``). ``return_map``: the map
+    to use (built from ``config`` if None).
     """
     options.validate()
     wall0 = time.perf_counter()
-    P = ReturnMap(config, options.prior)
-    start, strides = converged_crossing(P, options.steps_to_converge)
-    P.held_prior = start.prior if options.prior == "held" else None
-    xi0 = start.xi
+    P = return_map if return_map is not None else ReturnMap(config, options.prior)
+    if options.steps_to_converge == 0:
+        if start_from is None or options.prior == "held":
+            raise UserError("--steps-to-converge 0 (no run from the orbit) needs --start-from "
+                            "and a prior that is not held (the held prior is the run's)")
+        start, strides = None, []
+        xi0 = np.asarray(start_from, dtype=float)
+        if np.size(xi0) != P.coords.size:
+            raise UserError(f"the cached fixed point has {np.size(xi0)} coordinates, "
+                            f"this section {P.coords.size}")
+    else:
+        start, strides = converged_crossing(P, options.steps_to_converge)
+        P.held_prior = start.prior if options.prior == "held" else None
+        xi0 = start.xi
     if start_from is not None:
         if np.shape(start_from) != np.shape(xi0):
             raise UserError(f"the cached fixed point has {np.size(start_from)} coordinates, "
                             f"this section {np.size(xi0)}")
         xi0 = np.asarray(start_from, dtype=float)
+    if initial_jacobian is not None and np.shape(initial_jacobian) != (len(xi0), len(xi0)):
+        raise UserError(f"the cached Jacobian is {np.shape(initial_jacobian)}, this section "
+                        f"has {len(xi0)} coordinates")
     image = P(xi0)
     r0 = scaled_residual(P, xi0, image)
     log(f"  xi0 {'(cached)' if start_from is not None else ''} after "
         f"{options.steps_to_converge} steps: residual {r0:.3g} (scaled); "
         f"strides {np.round(strides, 4).tolist()} s")
     info: dict = {}
-    xi, image, r, it, J, at, J0 = newton_fixed_point(P, xi0, image, options, log, info)
+    cpu0 = time.process_time()
+    xi, image, r, it, J, at, J0 = newton_fixed_point(P, xi0, image, options, log, info,
+                                                     initial_jacobian)
+    info["newton_and_jacobian_cpu_s"] = time.process_time() - cpu0
     lam, V = np.linalg.eig(J)
     order = np.argsort(-np.abs(lam))
     P(xi)  # the stride at ξ* once more, for its timing
@@ -286,9 +472,12 @@ def certify(config: ScenarioConfig, options: StabilityOptions,
     cert.newton = info
     cert.held_prior = None if P.held_prior is None else np.asarray(P.held_prior).tolist()
     if options.validate_strides:
+        cpu0 = time.process_time()
         cert.validation = validate(P, cert, options)
+        cert.validation["cpu_s"] = time.process_time() - cpu0
     cert.evaluations = P.evaluations
     cert.wall_s = time.perf_counter() - wall0
+    cert.newton["process_cpu_s"] = time.process_time()
     return cert
 
 

@@ -32,6 +32,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="Newton steps with the Jacobian taken again at the best iterate")
     p.add_argument("--start-from", type=Path, default=None,
                    help="a previous result (JSON): Newton starts from its xi* (cached)")
+    p.add_argument("--jacobian-from-start", action="store_true",
+                   help="with --start-from: Newton's first Jacobian is the result's (cached; "
+                        "the certificate's is estimated again where Newton ends)")
+    p.add_argument("--max-newton-step", type=float, default=float("inf"),
+                   help="Newton's trust radius (scaled): longer steps are shortened to it")
+    p.add_argument("--jacobian", choices=("central", "forward", "regression"),
+                   default="central",
+                   help="central (or forward) differences at step, or a least-squares fit "
+                        "over a cloud of --samples points at radius --step")
+    p.add_argument("--samples", type=int, default=0,
+                   help="the regression's samples (0: 3 per coordinate)")
+    p.add_argument("--seed", type=int, default=0, help="the regression cloud's seed")
     p.add_argument("--prior", choices=("state", "held"), default="state",
                    help="a last-stance prior: a section coordinate, or held at the run's value")
     p.add_argument("--validate-strides", type=int, default=6,
@@ -39,6 +51,83 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--validate-size", type=float, default=5e-2,
                    help="the check's perturbation along the dominant eigenvector (scaled)")
     p.add_argument("--out", type=Path, default=Path("out/stability"))
+
+
+def add_continuation_arguments(p: argparse.ArgumentParser) -> None:
+    add_arguments(p)
+    p.add_argument("--parameter", required=True,
+                   help="a dotted config field, e.g. human.kd or prosthesis.epsilon")
+    p.add_argument("--values", required=True,
+                   help="comma-separated values, followed in order (each fixed point starts "
+                        "the next Newton)")
+    p.add_argument("--beyond", type=int, default=1,
+                   help="values followed past the first |lambda_max| > 1 (the check runs "
+                        "at the first)")
+
+
+def run_continuation(args) -> int:
+    from drake_prosthesis.experiments.continuation import follow
+    from drake_prosthesis.experiments.continuation import format_table as family_table
+
+    config = load_config(args)
+    options = _options(args)
+    start_from, initial_jacobian = _cached(args)
+    try:
+        values = [float(v) for v in args.values.split(",") if v.strip()]
+    except ValueError:
+        raise UserError(f"--values must be comma-separated numbers, not '{args.values}'") \
+            from None
+    if args.beyond < 1:
+        raise UserError("--beyond must be >= 1")
+    name = f"{config.name}_{config.controller}_{args.parameter}"
+    print(f"continuation of {name} over {values}")
+    result = follow(config, args.parameter, values, options, start_from=start_from,
+                    initial_jacobian=initial_jacobian, beyond=args.beyond)
+    result.update(case=name, command=" ".join(["drake-prosthesis", *sys.argv[1:]]),
+                  options=vars(options))
+    write_json(args.out / f"{name}.json", result)
+    text = family_table(result)
+    write_text(args.out / f"{name}.md", text)
+    print(text, end="")
+    print(f"wrote {args.out / name}.json, .md")
+    return 0
+
+
+def _options(args):
+    from drake_prosthesis.experiments.stability import StabilityOptions
+
+    options = StabilityOptions(steps_to_converge=args.steps_to_converge, step=args.step,
+                               newton_iterations=args.newton_iterations, prior=args.prior,
+                               validate_strides=args.validate_strides,
+                               validate_size=args.validate_size, broyden=not args.chord,
+                               polish=args.polish, max_newton_step=args.max_newton_step,
+                               jacobian=args.jacobian, samples=args.samples, seed=args.seed)
+    options.validate()
+    if options.polish < 0:
+        raise UserError("--polish must be >= 0")
+    return options
+
+
+def _cached(args):
+    """(ξ* of --start-from, its Jacobian with --jacobian-from-start), or Nones."""
+    start_from = initial_jacobian = None
+    if args.jacobian_from_start and args.start_from is None:
+        raise UserError("--jacobian-from-start needs --start-from")
+    if args.start_from is not None:
+        if not args.start_from.is_file():
+            raise UserError(f"--start-from: no such file {args.start_from}")
+        try:
+            cached = json.loads(args.start_from.read_text())
+            start_from = np.array(cached["xi_star"], float)
+            if args.jacobian_from_start:
+                if cached["xi_star"] != cached["xi0"] and cached["jacobian_at"] == "xi0":
+                    raise UserError(f"--jacobian-from-start: {args.start_from}'s Jacobian is "
+                                    "at its xi0, not at its xi*")
+                initial_jacobian = np.array(cached["jacobian"], float)
+        except (ValueError, KeyError, TypeError) as e:
+            raise UserError(f"--start-from {args.start_from}: not a stability result "
+                            f"({e})") from None
+    return start_from, initial_jacobian
 
 
 def add_report_arguments(p: argparse.ArgumentParser) -> None:
@@ -70,34 +159,22 @@ def load_config(args):
 
 def run(args) -> int:
     from drake_prosthesis.experiments.return_map import WalkerFell
-    from drake_prosthesis.experiments.stability import StabilityOptions, certify
+    from drake_prosthesis.experiments.stability import certify
 
     config = load_config(args)
-    options = StabilityOptions(steps_to_converge=args.steps_to_converge, step=args.step,
-                               newton_iterations=args.newton_iterations, prior=args.prior,
-                               validate_strides=args.validate_strides,
-                               validate_size=args.validate_size, broyden=not args.chord,
-                               polish=args.polish)
-    options.validate()
-    if options.polish < 0:
-        raise UserError("--polish must be >= 0")
+    options = _options(args)
     name = case_name(config.name, config.controller, args.subject_height, args.subject_mass)
     if args.config is not None:
         name += f"_{args.config.stem}"
-    start_from = None
-    if args.start_from is not None:
-        if not args.start_from.is_file():
-            raise UserError(f"--start-from: no such file {args.start_from}")
-        try:
-            start_from = np.array(json.loads(args.start_from.read_text())["xi_star"], float)
-        except (ValueError, KeyError, TypeError) as e:
-            raise UserError(f"--start-from {args.start_from}: not a stability result "
-                            f"({e})") from None
+    if args.jacobian != "central":
+        name += f"_{args.jacobian}"
+    start_from, initial_jacobian = _cached(args)
     if args.prior == "held" and config.prosthesis.reflected_inertia.prior == "last-stance":
         name += "_prior-held"
     print(f"stability of {name}: stride map on the start of ps, step {args.step:g}")
     try:
-        cert = certify(config, options, start_from=start_from)
+        cert = certify(config, options, start_from=start_from,
+                       initial_jacobian=initial_jacobian)
     except WalkerFell as e:  # no orbit to certify: the run or a stride of the map fell
         print(f"no certificate for {name}: {e}", file=sys.stderr)
         return 1
