@@ -265,3 +265,22 @@ def test_continuation_parameter_and_crossing():
     c = crossing(points)
     assert c["between"] == [2.0, 1.0] and c["value_interpolated"] == pytest.approx(1.5)
     assert crossing(points[:2]) is None
+
+
+def test_newton_recovers_from_a_cached_jacobian_whose_slow_eigenvalue_is_past_one():
+    """A cached slow eigenvalue of 1.01 where the map's is 0.9 reverses Newton's
+    step along that mode: halving the reversed step never lowers the residual;
+    recomputing the step from the Broyden-updated model after a failed trial (the
+    secant along the failed step has the map's slope) turns it around."""
+    P = AnalyticMap()
+    lam, V = np.linalg.eig(P.A)
+    k = int(np.argmax(np.abs(lam)))
+    W = np.linalg.inv(V)
+    wrong = P.A + (1.01 - 0.9) * np.real(np.outer(V[:, k], W[k]))
+    v = np.real(V[:, k])
+    xi0 = P.xi_star + 0.2 * v / np.linalg.norm(v / P.coords.scales())
+    options = StabilityOptions(step=1e-4, newton_iterations=12, tolerance=1e-8,
+                               max_newton_step=0.3, polish=0)
+    xi, _, r, *_ = newton_fixed_point(P, xi0, P(xi0), options, log=lambda s: None,
+                                      initial_jacobian=wrong)
+    assert r < 1e-8 and np.allclose(xi, P.xi_star, atol=1e-7)

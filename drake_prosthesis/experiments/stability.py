@@ -348,29 +348,34 @@ def newton_fixed_point(P, xi0: np.ndarray, image: np.ndarray, options: Stability
         done = 0
         while r > options.tolerance and done < iterations:
             done += 1
-            step = -np.linalg.solve(J - np.eye(len(xi)), image - xi)
-            length = float(np.linalg.norm(step / scales))
-            if length > options.max_newton_step:
-                step = step * (options.max_newton_step / length)
+            radius = options.max_newton_step
             trial_r = math.inf
-            for _ in range(4):  # damped: halve the step until the residual falls
+            for _ in range(4):  # damped: shrink the step until the residual falls
+                # The step from the current model: after a failed trial Broyden's update
+                # has corrected J along that trial (e.g. a slow eigenvalue estimated at
+                # 1.005 where the secant says 0.95, which reversed the step), so the
+                # step is recomputed with it inside half the failed step's length (a
+                # chord, or a fall, gives the same direction halved).
+                step = -np.linalg.solve(J - np.eye(len(xi)), image - xi)
+                length = float(np.linalg.norm(step / scales))
+                if length > radius:
+                    step = step * (radius / length)
+                    length = radius
+                radius = length / 2
                 trial = xi + step
                 try:
                     trial_image = P(trial)
                 except WalkerFell as e:
-                    log(f"  Newton {len(history)}: step {np.linalg.norm(step / scales):.3g}"
-                        f" fell ({e}); halved")
+                    log(f"  Newton {len(history)}: step {length:.3g} fell ({e}); halved")
                     trial_r = math.inf
-                    step = step / 2
                     continue
                 trial_r = scaled_residual(P, trial, trial_image)
                 log(f"  Newton {len(history)}: residual {trial_r:.3g} (scaled), "
-                    f"step {np.linalg.norm(step / scales):.3g}")
+                    f"step {length:.3g}")
                 if update:
                     J = broyden_update(J, trial - xi, trial_image - image, scales)
                 if trial_r < r:
                     break
-                step = step / 2
             if trial_r >= r:
                 log("  Newton: no step lowers the residual; the best iterate is kept")
                 break
