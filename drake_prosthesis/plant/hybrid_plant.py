@@ -30,6 +30,13 @@ instead; ``F_f`` is then that force (same sign and frame). The Drake fast path w
 the interface, so a compliant socket always runs the ``reference`` KKT path
 (``HumanProsthesisPlant.dynamics_path`` says which ran). The controllers keep the
 rigid-socket model: ``constraints_per_domain`` is the rigid interface and the foot.
+
+``PlantConfig.foot`` (``plant.foot``, issue 18 item 1): ``point`` (the default, the
+paper's simulation) pins the stance foot's contact point; ``flat`` holds the stance
+foot flat, heel and toe (``flat_foot``, the hardware's assumption; needs the full
+model), its strike fires when the lower of heel and toe reaches the ground, and its
+impact map stops the whole foot. A flat foot runs the ``reference`` KKT path (the
+stance-pinned Drake chain pins a point).
 """
 
 
@@ -53,6 +60,7 @@ from drake_prosthesis.models.names import DOMAINS as DOMAINS
 from drake_prosthesis.models.names import PNS, PS
 from drake_prosthesis.plant.constraints import InterfaceConstraint, PointContact, stack
 from drake_prosthesis.plant.dynamics import ConstrainedSolution, solve_constrained
+from drake_prosthesis.plant.flat_foot import FOOT_MODELS, flat_foot_contact, ground_force
 from drake_prosthesis.plant.impact_map import impact_map
 from drake_prosthesis.plant.planar_model import PlanarModel
 from drake_prosthesis.plant.socket import SocketConfig, SocketSpring
@@ -94,6 +102,9 @@ class PlantConfig:
     #: The socket: rigid (the paper's q_f = 0) or a compliant spring-damper (issue 18;
     #: ``plant.socket.kind``; a compliant socket runs the ``reference`` dynamics).
     socket: SocketConfig = dc.field(default_factory=SocketConfig)
+    #: The stance foot: "point" (``contact_point`` pinned, the paper's simulation) or
+    #: "flat" (heel and toe held, the hardware's flat foot; full model; issue 18).
+    foot: str = "point"
 
     def validate(self, path: str) -> None:
         if self.kind not in PLANT_KINDS:
@@ -106,6 +117,11 @@ class PlantConfig:
             raise UserError(f"{path}min_step_length_m and baumgarte_rate must be >= 0")
         if not 0 < self.fall_hip_height_fraction < 1:
             raise UserError(f"{path}fall_hip_height_fraction must lie in (0, 1)")
+        if self.foot not in FOOT_MODELS:
+            raise UserError(f"{path}foot must be one of {', '.join(FOOT_MODELS)}, "
+                            f"not '{self.foot}'")
+        if self.kind != "hybrid" and self.foot == "flat":
+            raise UserError(f"{path}foot flat needs {path}kind hybrid")
         if self.kind != "hybrid" and self.socket.compliant:
             raise UserError(f"{path}socket.kind compliant needs {path}kind hybrid (the "
                             f"{self.kind} plant welds the socket)")
@@ -151,11 +167,20 @@ class HumanProsthesisPlant(LeafSystem):
             {self._solution.ticket()})
         self.socket = (SocketSpring(self.config.socket) if self.config.socket.compliant
                        else None)
+        #: The flat foot's constraint per domain (anchor at the origin), or None (point).
+        self.flat_foot = None
+        if self.config.foot == "flat":
+            try:
+                self.flat_foot = {d: flat_foot_contact(model, side, (0.0, 0.0),
+                                                       self.config.contact_point)
+                                  for d, side in ((PS, "prosthesis"), (PNS, "left"))}
+            except ValueError as e:
+                raise UserError(f"plant.foot flat: {e}") from None
         self._q_f, self._v_f = (np.array(i, dtype=int) for i in
                                 model.coordinate_indices(InterfaceConstraint().joints))
         #: "drake" or "reference": the path eq. 1-3 are solved by (a compliant socket
         #: has no weld for the Drake chain: always the reference KKT system).
-        self.dynamics_path = ("reference" if self.socket is not None
+        self.dynamics_path = ("reference" if self.socket is not None or self.flat_foot
                               else self.config.dynamics)
         self._pinned = ({d: StancePinnedDynamics(model, self.feet[d]) for d in (PS, PNS)}
                         if self.dynamics_path == "drake" else {})
@@ -199,10 +224,18 @@ class HumanProsthesisPlant(LeafSystem):
     def actuation(self, context) -> np.ndarray:
         return self.torque_vector(self.u_r_port.Eval(context), self.u_s_port.Eval(context))
 
+    def stance_constraint(self, domain: int, anchor):
+        """The stance foot's constraint: its point pinned at ``anchor``, or (flat foot)
+        heel and toe held with the reference point's ground position at ``anchor``."""
+        if self.flat_foot is not None:
+            return dc.replace(self.flat_foot[domain],
+                              anchor=(float(anchor[0]), float(anchor[1])))
+        return PointContact(self.feet[domain], tuple(anchor))
+
     def constraints(self, domain: int, anchor) -> list:
         """The plant's holonomic constraints in a domain: interface (rigid socket only),
         then stance foot."""
-        foot = PointContact(self.feet[domain], tuple(anchor))
+        foot = self.stance_constraint(domain, anchor)
         return [foot] if self.socket is not None else [InterfaceConstraint(), foot]
 
     def constraints_per_domain(self) -> dict[int, list]:
@@ -210,7 +243,7 @@ class HumanProsthesisPlant(LeafSystem):
         anchored at the origin): their J_h and J̇_h q̇ (all that feedback linearization
         needs) do not depend on the anchor, so a controller can hold these. With a
         compliant socket this is the controllers' model, not the plant's."""
-        return {d: [InterfaceConstraint(), PointContact(self.feet[d], (0.0, 0.0))]
+        return {d: [InterfaceConstraint(), self.stance_constraint(d, (0.0, 0.0))]
                 for d in (PS, PNS)}
 
     def socket_force(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -258,11 +291,14 @@ class HumanProsthesisPlant(LeafSystem):
 
     def _calc_multipliers(self, context, value) -> None:
         sol = self.solution(context)
+        lambda_g = sol.multiplier("lambda_g") if isinstance(sol, ConstrainedSolution) else None
+        if self.flat_foot is not None:   # heel x, heel z, toe z: their sum on the foot
+            lambda_g = ground_force(lambda_g)
         if self.socket is not None:
             q, v = self.qv(context)
-            value.set_value((self.socket_force(q, v), sol.multiplier("lambda_g")))
+            value.set_value((self.socket_force(q, v), lambda_g))
         elif isinstance(sol, ConstrainedSolution):
-            value.set_value((sol.multiplier("F_f"), sol.multiplier("lambda_g")))
+            value.set_value((sol.multiplier("F_f"), lambda_g))
         else:
             value.set_value(self._pinned[int(self.hybrid(context).domain)].multipliers(sol))
 
@@ -311,6 +347,10 @@ class HumanProsthesisPlant(LeafSystem):
         q, _ = self.qv(context)
         h = self.hybrid(context)
         swing = self.model.point_position(q, self.feet[1 - int(h.domain)])
+        if self.flat_foot is not None:   # the lower of heel and toe meets the ground
+            c = self.flat_foot[1 - int(h.domain)]
+            swing[1] = min(self.model.point_position(q, c.heel)[1],
+                           self.model.point_position(q, c.toe)[1])
         return swing, np.array([h.stance_x, h.stance_z])
 
     def _strike_guard(self, context) -> float:
@@ -324,6 +364,10 @@ class HumanProsthesisPlant(LeafSystem):
         h = self.hybrid(context)
         new = 1 - int(h.domain)
         anchor = self.model.point_position(q, self.feet[new])
+        if self.flat_foot is not None:   # on the ground, the heel where it struck
+            c = self.flat_foot[new]
+            anchor = np.array([self.model.point_position(q, c.heel)[0] - c.heel_dx,
+                               h.stance_z])
         result = impact_map(self.model, self.constraints(new, anchor), q, v_minus)
         state.get_mutable_continuous_state().SetFromVector(np.concatenate([q, result.v_plus]))
         h.domain, (h.stance_x, h.stance_z) = new, anchor
