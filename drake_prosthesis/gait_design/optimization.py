@@ -65,7 +65,9 @@ from drake_prosthesis.plant.planar_model import PlanarModel
 OUTPUTS = ("left_hip", "left_knee", "right_hip", "prosthesis_knee")
 #: Which data joint each output follows and how far (percent) behind the right leg.
 DATA_OF_OUTPUT = {"left_hip": ("hip", 50.0), "left_knee": ("knee", 50.0),
-                  "right_hip": ("hip", 0.0), "prosthesis_knee": ("knee", 0.0)}
+                  "right_hip": ("hip", 0.0), "prosthesis_knee": ("knee", 0.0),
+                  # the knee-ankle gait's (``ankle_gait``)
+                  "left_ankle": ("ankle", 50.0), "prosthesis_ankle": ("ankle", 0.0)}
 _DATA_ROW = {"hip": 0, "knee": 1, "ankle": 2}
 
 
@@ -200,20 +202,23 @@ def stance_angle(model: PinnedModel, q, v):
     return np.arctan2(x, z), (z * xd - x * zd) / (x * x + z * z)
 
 
-def human_targets(human: HumanGait, spec: DomainSpec, s: np.ndarray) -> np.ndarray:
-    """Data values (rad) of the outputs at normalized domain times ``s``, (len(s), 4)."""
+def human_targets(human: HumanGait, spec: DomainSpec, s: np.ndarray,
+                  outputs: tuple[str, ...] = OUTPUTS) -> np.ndarray:
+    """Data values (rad) of the outputs at normalized domain times ``s``,
+    (len(s), len(outputs))."""
     percent = spec.start_percent + 50.0 * np.asarray(s)
     out = []
-    for name in OUTPUTS:
+    for name in outputs:
         joint, shift = DATA_OF_OUTPUT[name]
         out.append(human.angles(percent - shift)[_DATA_ROW[joint]])
     return np.array(out).T
 
 
-def _posed_full_q(full: PlanarModel, human: HumanGait, percent: float, lean: float) -> np.ndarray:
+def _posed_full_q(full: PlanarModel, human: HumanGait, percent: float, lean: float,
+                  outputs: tuple[str, ...] = OUTPUTS) -> np.ndarray:
     q = np.zeros(full.nq)
     q[full.q_index("base_pitch")] = lean
-    for name in OUTPUTS:
+    for name in outputs:
         joint, shift = DATA_OF_OUTPUT[name]
         q[full.q_index(name)] = human.angles(percent - shift)[_DATA_ROW[joint], 0]
     return q
@@ -251,8 +256,10 @@ class _Domain:
     """A domain's DirectCollocation and the gait variables attached to it."""
 
     def __init__(self, prog: MathematicalProgram, spec: DomainSpec, model: PinnedModel,
-                 options: GaitOptions, targets: Targets):
+                 options: GaitOptions, targets: Targets, outputs: tuple[str, ...] = OUTPUTS,
+                 impulse_size: int = 2):
         self.spec, self.model, self.options = spec, model, options
+        self.outputs = outputs
         n = options.knots
         h_nom = targets.step_time_s / (n - 1)
         self.dircol = DirectCollocation(
@@ -263,10 +270,10 @@ class _Domain:
         self.dircol.AddDurationBounds(targets.step_time_s * (1 - tol),
                                       targets.step_time_s * (1 + tol))
         m = options.bezier_degree
-        self.alpha = prog.NewContinuousVariables(len(OUTPUTS), m + 1, f"alpha_{spec.name}")
+        self.alpha = prog.NewContinuousVariables(len(outputs), m + 1, f"alpha_{spec.name}")
         self.theta = prog.NewContinuousVariables(2, f"theta_{spec.name}")  # θ⁺, θ⁻
-        self.impulse = prog.NewContinuousVariables(2, f"impulse_into_{spec.name}")
-        self.out_q = [model.q_index(j) for j in OUTPUTS]
+        self.impulse = prog.NewContinuousVariables(impulse_size, f"impulse_into_{spec.name}")
+        self.out_q = [model.q_index(j) for j in outputs]
         self.n = n
 
     def x(self, k: int):
@@ -294,8 +301,12 @@ class KnotConstraint:
     the pinned plant (``PinnedModel.knot_terms``), so a call is cheap.
     """
 
-    def __init__(self, d: _Domain, mu: float, weight: float, boundary: bool, with_zd: bool):
+    def __init__(self, d: _Domain, mu: float, weight: float, boundary: bool, with_zd: bool,
+                 cop: tuple[float, float, int] | None = None):
+        """``cop`` (heel distance, toe distance, index of the ground-moment input): two
+        more rows after the ground force's for a flat foot's centre of pressure."""
         self.d, self.mu, self.weight = d, mu, weight
+        self.cop = cop
         self.boundary, self.with_zd = boundary, with_zd
         self.frames = (SOCKET_FRAME, d.spec.swing_sole)
 
@@ -309,7 +320,7 @@ class KnotConstraint:
 
     def evaluate(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         d, m = self.d, self.d.model
-        nq, nx, nu, no = m.nq, 2 * m.nq, len(OUTPUTS), len(OUTPUTS)
+        nq, nx, nu, no = m.nq, 2 * m.nq, m.B.shape[1], len(d.outputs)
         x, u = z[:nx], z[nx:nx + nu]
         na = no * (d.options.bezier_degree + 1)
         alpha = z[nx + nu:nx + nu + na].reshape(no, -1)
@@ -334,6 +345,12 @@ class KnotConstraint:
         mu, w = self.mu, self.weight
         rows += [F[1] / w, (mu * F[1] - F[0]) / w, (mu * F[1] + F[0]) / w]
         jac += [dF[1] / w, (mu * dF[1] - dF[0]) / w, (mu * dF[1] + dF[0]) / w]
+        if self.cop is not None:   # a flat foot: the ground's moment M (the pin's input)
+            heel, toe, i_m = self.cop   # puts the centre of pressure on the foot:
+            dM = np.zeros(nz)           # −toe F_z ≤ M ≤ heel F_z
+            dM[nx + i_m] = 1.0
+            rows += [(heel * F[1] - u[i_m]) / w, (toe * F[1] + u[i_m]) / w]
+            jac += [(heel * dF[1] - dM) / w, (toe * dF[1] + dM) / w]
 
         # phase variable θ, θ̇ of the socket about the stance sole (at the origin)
         (sv, sd) = t.points[SOCKET_FRAME]
@@ -387,7 +404,18 @@ class KnotConstraint:
 
 
 class GaitProblem:
-    """Builds the two-domain program; ``solve()`` runs it."""
+    """Builds the two-domain program; ``solve()`` runs it.
+
+    The class attributes are what a variant changes (``ankle_gait``: the knee-ankle
+    model with flat feet): the model configuration, the outputs and the impulse size.
+    """
+
+    config: str = "sim"
+    outputs: tuple[str, ...] = OUTPUTS
+    impulse_size: int = 2
+
+    def _pinned_model(self, spec: DomainSpec) -> PinnedModel:
+        return PinnedModel(self.params, spec.stance_sole, spec.swing_sole)
 
     def __init__(self, human: HumanGait, options: GaitOptions | None = None,
                  params: ModelParams | None = None):
@@ -395,7 +423,7 @@ class GaitProblem:
         self.options = options or GaitOptions()
         self.options.validate()
         self.params = params or ModelParams()
-        self.full = PlanarModel(model_path(self.params, "human_prosthesis", "sim"))
+        self.full = PlanarModel(model_path(self.params, "human_prosthesis", self.config))
         self.full_names = self.full.joint_names()
         self.full_ad = self.full.plant.ToAutoDiffXd()
         self.full_ad_context = self.full_ad.CreateDefaultContext()
@@ -403,8 +431,9 @@ class GaitProblem:
                       if n not in INTERFACE_JOINTS]
         self.targets = data_targets(human, self.full, self.options)
         self.prog = MathematicalProgram()
-        self.models = [PinnedModel(self.params, s.stance_sole, s.swing_sole) for s in DOMAINS]
-        self.domains = [_Domain(self.prog, s, m, self.options, self.targets)
+        self.models = [self._pinned_model(s) for s in DOMAINS]
+        self.domains = [_Domain(self.prog, s, m, self.options, self.targets, self.outputs,
+                                self.impulse_size)
                         for s, m in zip(DOMAINS, self.models, strict=True)]
         self.defect_constraints = list(self.prog.GetAllConstraints())
         for d in self.domains:
@@ -444,13 +473,17 @@ class GaitProblem:
             else:
                 z_bounds = ([4.0 * o.swing_clearance_m * s * (1 - s)], [np.inf])
                 zd_bounds = None
-            ny = len(OUTPUTS) * (2 if boundary else 1)
-            lb = [o.min_normal_force_fraction, 0.0, 0.0] + [0.0] * ny + [o.min_phase_rate]
-            ub = [o.max_normal_force_fraction] + [np.inf] * 2 + [0.0] * ny + [np.inf]
+            ny = len(self.outputs) * (2 if boundary else 1)
+            cop = self._centre_of_pressure(d)
+            nc = 0 if cop is None else 2
+            lb = ([o.min_normal_force_fraction, 0.0, 0.0] + [0.0] * nc + [0.0] * ny
+                  + [o.min_phase_rate])
+            ub = ([o.max_normal_force_fraction] + [np.inf] * (2 + nc) + [0.0] * ny
+                  + [np.inf])
             lb, ub = lb + z_bounds[0], ub + z_bounds[1]
             if zd_bounds is not None:
                 lb, ub = lb + zd_bounds[0], ub + zd_bounds[1]
-            knot = KnotConstraint(d, mu, weight, boundary, zd_bounds is not None)
+            knot = KnotConstraint(d, mu, weight, boundary, zd_bounds is not None, cop)
             prog.AddConstraint(knot, lb, ub,
                                np.concatenate([d.x(k), d.u(k), d.alpha.ravel(), d.theta]),
                                description=f"{d.spec.name}_knot_{k}")
@@ -479,21 +512,26 @@ class GaitProblem:
                            np.concatenate([d.q(d.n - 1), d.h()]),
                            description=f"{d.spec.name}_step")
 
+    def _centre_of_pressure(self, d: _Domain) -> tuple[float, float, int] | None:
+        """The flat foot's (heel, toe, ground-moment input) for ``KnotConstraint``; None:
+        a point foot."""
+        return None
+
     def _add_cost(self, d: _Domain) -> None:
         o = self.options
         s = np.linspace(0.0, 1.0, d.n)
-        data = human_targets(self.human, d.spec, s)
+        data = human_targets(self.human, d.spec, s, self.outputs)
         w = 1.0 / d.n
+        no, nu = len(self.outputs), d.model.B.shape[1]
         for k in range(d.n):
-            self.prog.AddQuadraticErrorCost(w * np.eye(len(OUTPUTS)), data[k],
-                                            d.q(k)[d.out_q])
-            self.prog.AddQuadraticErrorCost(o.effort_weight * w * np.eye(len(OUTPUTS)),
-                                            np.zeros(len(OUTPUTS)), d.u(k))
+            self.prog.AddQuadraticErrorCost(w * np.eye(no), data[k], d.q(k)[d.out_q])
+            self.prog.AddQuadraticErrorCost(o.effort_weight * w * np.eye(nu),
+                                            np.zeros(nu), d.u(k))
         if o.bezier_smoothness_weight > 0.0:
             grid = np.linspace(0.0, 1.0, 101)
             A2 = np.array([bernstein_derivatives(o.bezier_degree, g)[2] for g in grid])
             H = 2 * o.bezier_smoothness_weight * A2.T @ A2 / len(grid)
-            for j in range(len(OUTPUTS)):
+            for j in range(no):
                 self.prog.AddQuadraticCost(H, np.zeros(o.bezier_degree + 1), d.alpha[j],
                                            is_convex=True)
 
@@ -563,7 +601,7 @@ class GaitProblem:
         lean = self.targets.trunk_lean
         out = []
         for p in percent:
-            qf = _posed_full_q(self.full, self.human, p, lean)
+            qf = _posed_full_q(self.full, self.human, p, lean, self.outputs)
             out.append(d.model.from_full(self.full, qf))
         return np.array(out)
 
@@ -601,10 +639,11 @@ class GaitProblem:
             qf = self._posed_pinned(d, fine)
             th = np.array([stance_angle(m, qi, np.zeros(m.nq))[0] for qi in qf])
             tau = (th - th[0]) / (th[-1] - th[0])
-            data = human_targets(self.human, d.spec, np.linspace(0.0, 1.0, 51))
+            data = human_targets(self.human, d.spec, np.linspace(0.0, 1.0, 51), self.outputs)
             self.prog.SetInitialGuess(d.alpha, fit_bezier(tau, data, self.options.bezier_degree))
             self.prog.SetInitialGuess(d.theta, [th[0], th[-1]])
-            self.prog.SetInitialGuess(d.impulse, [0.0, 0.1 * m.mass])
+            self.prog.SetInitialGuess(d.impulse, [0.0, 0.1 * m.mass]
+                                      + [0.0] * (self.impulse_size - 2))
 
     def _solver(self):
         o = self.options
@@ -671,7 +710,7 @@ class GaitProblem:
             domains.append(DomainGait(
                 name=ds.name, duration_s=_r(ds.duration), stance_foot=ds.spec.stance_sole,
                 theta_plus=_r(ds.theta_plus), theta_minus=_r(ds.theta_minus),
-                outputs=list(OUTPUTS), bezier=[[_r(a) for a in row] for row in ds.alpha],
+                outputs=list(self.outputs), bezier=[[_r(a) for a in row] for row in ds.alpha],
                 guard_q=[_r(x) for x in qg], guard_v=[_r(x) for x in vg]))
         steps = [ds.step_length for ds in sol.domains]
         period = sum(ds.duration for ds in sol.domains)
@@ -681,7 +720,7 @@ class GaitProblem:
                          f"({self.options.knots} knots per domain, Bezier degree "
                          f"{self.options.bezier_degree}) to match the human data."),
             phase_variable=PHASE_DEFINITION,
-            model=model_filename("human_prosthesis", "sim"),
+            model=model_filename("human_prosthesis", self.config),
             joint_names=list(self.full_names), domains=domains,
             step_length_m=_r(float(np.mean(steps))), speed_mps=_r(sum(steps) / period),
             source=self.human.source)

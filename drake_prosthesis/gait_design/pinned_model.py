@@ -39,10 +39,10 @@ from drake_prosthesis.models.params import ModelParams
 from drake_prosthesis.plant.stance_pinned import PIN, SLIDERS, TORSO, reroot
 
 
-def _welded_source(params: ModelParams) -> MultibodyPlant:
+def _welded_source(params: ModelParams, config: str = "sim") -> MultibodyPlant:
     plant = MultibodyPlant(0.0)
     Parser(plant).AddModelsFromString(
-        generate_urdf(params, "human_prosthesis", "sim", weld_interface=True), "urdf")
+        generate_urdf(params, "human_prosthesis", config, weld_interface=True), "urdf")
     plant.Finalize()
     return plant
 
@@ -83,10 +83,13 @@ class PinnedModel:
     name. All kinematic methods take float or AutoDiffXd arrays.
     """
 
-    def __init__(self, params: ModelParams, stance_sole: str, swing_sole: str):
+    def __init__(self, params: ModelParams, stance_sole: str, swing_sole: str,
+                 config: str = "sim", pin_actuator: str | None = None):
+        """``config`` "full" with ``pin_actuator``: the knee-ankle model whose pin carries
+        the ground's moment on the flat stance foot (``ankle_gait``)."""
         self.stance_sole, self.swing_sole = stance_sole, swing_sole
-        src = _welded_source(params)
-        self.plant = reroot(src, stance_sole)
+        src = _welded_source(params, config)
+        self.plant = reroot(src, stance_sole, pin_actuator=pin_actuator)
         self.context = self.plant.CreateDefaultContext()
         self.plant_ad = self.plant.ToAutoDiffXd()
         self.context_ad = self.plant_ad.CreateDefaultContext()

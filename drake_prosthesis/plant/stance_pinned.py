@@ -99,12 +99,14 @@ def _add_joint(dst: MultibodyPlant, j, forward: bool, bodies: dict, weld: tuple[
 
 
 def reroot(src: MultibodyPlant, root_body: str, sliders: bool = False,
-           weld: tuple[str, ...] = ()) -> MultibodyPlant:
+           weld: tuple[str, ...] = (), pin_actuator: str | None = None) -> MultibodyPlant:
     """The tree of ``src`` without its floating base, hung from the world at ``root_body``.
 
     Joints named in ``weld`` become welds at their zero (the interface q_f = 0).
     With ``sliders`` the pin sits on two prismatic joints (world x, z): held at
-    rest, their generalized forces are the ground's force on the foot.
+    rest, their generalized forces are the ground's force on the foot. With
+    ``pin_actuator`` the pin gets an actuator of that name after ``src``'s (the
+    ground's moment on a flat foot, ``gait_design.ankle_gait``).
     """
     order = _joints_from(src, root_body)
     dst = MultibodyPlant(0.0)
@@ -122,14 +124,16 @@ def reroot(src: MultibodyPlant, root_body: str, sliders: bool = False,
         dst.AddJoint(PrismaticJoint(SLIDERS[1], sx.body_frame(), sz.body_frame(),
                                     [0.0, 0.0, 1.0]))
         pin_parent = sz.body_frame()
-    dst.AddJoint(RevoluteJoint(PIN, pin_parent, bodies[root_body].body_frame(),
-                               [0.0, 1.0, 0.0]))
+    pin = dst.AddJoint(RevoluteJoint(PIN, pin_parent, bodies[root_body].body_frame(),
+                                     [0.0, 1.0, 0.0]))
     for j, forward in order:
         _add_joint(dst, j, forward, bodies, weld)
     for i in src.GetJointActuatorIndices():
         act = src.get_joint_actuator(i)
         dst.AddJointActuator(act.name(), dst.GetJointByName(act.joint().name()),
                              act.effort_limit())
+    if pin_actuator is not None:
+        dst.AddJointActuator(pin_actuator, pin)
     dst.Finalize()
     return dst
 

@@ -1,0 +1,220 @@
+"""A gait for the knee-ankle model with flat feet (issue 18 item 1; paper §IV, §V).
+
+The same two-domain DirectCollocation as ``optimization`` (the same data, the
+same phase variable, costs and feasibility constraints), on the full
+configuration: ankles actuated, each domain's stance foot **flat** on the ground
+(the hardware's assumption, §IV), and six outputs — the four of the paper's
+simulation plus the human's left ankle and the prosthesis ankle, each following
+the data's ankle angle (the left half a cycle later).
+
+What the flat foot changes, domain by domain (``PinnedModel`` on the full model):
+
+* the stance pin (the stance foot's pitch) is held at 0 at every knot, and its
+  input is the **ground's moment** on the foot about the sole (an actuator on the
+  pin, ``GROUND_MOMENT``): the centre of pressure it implies, −M/F_z, must lie
+  between heel and toe (two rows of ``KnotConstraint``);
+* the **flat-foot strike**: at the guard the swing foot's pitch is 0 (heel and toe
+  reach the ground together, since its sole is on the ground), and the impact map
+  has three rows for the new stance foot (sole x, z and the foot's pitch), its
+  impulse (Λ_x, Λ_z, Λ_M) in the friction cone and its centre of pressure on the
+  foot;
+* the trailing foot leaves the ground flat or heel first: its heel and toe move up
+  (ż ≥ 0) just after the impact, and the swing foot's heel and toe stay above the
+  ground in swing.
+
+The result is a gait file (``models/gait/knee_ankle.yaml``) beside the default one;
+the default gait file and the default problem are untouched (``GaitProblem``'s
+defaults build the same program as before).
+
+    python -m drake_prosthesis.gait_design.ankle_gait [--out models/gait/knee_ankle.yaml]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+from pydrake.multibody.tree import JacobianWrtVariable
+
+from drake_prosthesis.common.errors import UserError
+from drake_prosthesis.gait.gait_file import REPO_GAIT_DIR, Gait, save_gait
+from drake_prosthesis.gait_design.mocap import load_human_gait
+from drake_prosthesis.gait_design.optimization import (
+    DOMAINS,
+    DomainSpec,
+    GaitOptions,
+    GaitProblem,
+    GaitSolution,
+    _Domain,
+    _posed_full_q,
+    human_targets,
+)
+from drake_prosthesis.gait_design.pinned_model import PinnedModel
+from drake_prosthesis.models.names import PITCH
+from drake_prosthesis.plant.flat_foot import flat_foot_contact
+from drake_prosthesis.plant.stance_pinned import PIN
+
+#: The outputs of the knee-ankle gait: the paper's four and both ankles.
+ANKLE_OUTPUTS = ("left_hip", "left_knee", "left_ankle", "right_hip", "prosthesis_knee",
+                 "prosthesis_ankle")
+#: The pin's input: the ground's moment on the flat stance foot about its sole (N m, +y).
+GROUND_MOMENT = "ground_moment"
+KNEE_ANKLE_GAIT_FILE = REPO_GAIT_DIR / "knee_ankle.yaml"
+#: The centre of pressure stays this fraction of the way from the sole to heel / toe.
+COP_MARGIN = 0.8
+
+
+def _side(sole: str) -> str:
+    return sole.removesuffix("_sole")
+
+
+class AnkleGaitProblem(GaitProblem):
+    """The two-domain program of ``GaitProblem`` on the knee-ankle model, flat feet."""
+
+    config = "full"
+    outputs = ANKLE_OUTPUTS
+    impulse_size = 3
+
+    def _pinned_model(self, spec: DomainSpec) -> PinnedModel:
+        return PinnedModel(self.params, spec.stance_sole, spec.swing_sole, self.config,
+                           GROUND_MOMENT)
+
+    def _foot(self, sole: str):
+        """(heel distance behind, toe distance ahead of the sole) of the flat foot."""
+        side = _side(sole)
+        c = flat_foot_contact(self.full, side)
+        q0 = np.zeros(self.full.nq)
+        toe = self.full.point_position(q0, f"{side}_toe")[0] - self.full.point_position(
+            q0, sole)[0]
+        return -c.heel_dx, float(toe)
+
+    def _centre_of_pressure(self, d: _Domain) -> tuple[float, float, int]:
+        heel, toe = self._foot(d.spec.stance_sole)
+        i_m = d.model.actuated.index(PIN)
+        return COP_MARGIN * heel, COP_MARGIN * toe, i_m
+
+    # --- the flat foot ----------------------------------------------------------
+    def _add_domain_constraints(self, d: _Domain) -> None:
+        super()._add_domain_constraints(d)
+        m, prog = d.model, self.prog
+        pin_q, pin_v = m.q_index(PIN), m.nq + m.plant.GetJointByName(PIN).velocity_start()
+        for k in range(d.n):   # the stance foot flat and still
+            prog.AddBoundingBoxConstraint(0.0, 0.0, d.x(k)[[pin_q, pin_v]])
+        # The flat-foot strike: the swing foot level at the guard.
+        prog.AddLinearEqualityConstraint(m.swing_pitch_row.reshape(1, -1), [0.0],
+                                         d.q(d.n - 1))
+        side = _side(d.spec.swing_sole)
+        points = (f"{side}_heel", f"{side}_toe")
+        nq = m.nq
+
+        def lift_off(z, m=m):   # the trailing foot's heel and toe move up after the impact
+            return np.array([m.point_state(z[:nq], z[nq:], p)[1][1] for p in points])
+
+        prog.AddConstraint(lift_off, [0.0, 0.0], [np.inf, np.inf], d.x(0),
+                           description=f"{d.spec.name}_lift_off")
+        for k in range(1, d.n - 1):
+            prog.AddConstraint(lambda q, m=m: np.array([m.point(q, p)[1] for p in points]),
+                               [0.0, 0.0], [np.inf, np.inf], d.q(k),
+                               description=f"{d.spec.name}_swing_heel_toe_{k}")
+
+    def impact_residual(self, a: _Domain, b: _Domain, z) -> np.ndarray:
+        """D (T_b q̇_b⁺ − T_a q̇_a⁻) − J_bᵀ Λ, J_b the new flat stance foot's (x, z, pitch)."""
+        nq = a.model.nq
+        qa, va, vb, lam = z[:nq], z[nq:2 * nq], z[2 * nq:3 * nq], z[3 * nq:]
+        qb = self.position_map(a, b) @ qa
+        names = self.full_names
+        q_full = a.model.to_full(names, qa)
+        Ta = a.model.full_velocity_map(names, qa)
+        Tb = b.model.full_velocity_map(names, qb)
+        if np.asarray(z).dtype == object:
+            plant, ctx = self.full_ad, self.full_ad_context
+            plant.SetPositions(ctx, q_full)
+        else:
+            plant, ctx = self.full.plant, self.full.context_at(q_full)
+        D = plant.CalcMassMatrix(ctx)
+        J = plant.CalcJacobianSpatialVelocity(
+            ctx, JacobianWrtVariable.kV, plant.GetFrameByName(b.spec.stance_sole), np.zeros(3),
+            plant.world_frame(), plant.world_frame())[[3, 5, PITCH]]
+        r = D @ (Tb @ vb - Ta @ va) - J.T @ lam
+        return r[self.rigid]
+
+    def _add_impact(self, a: _Domain, b: _Domain) -> None:
+        super()._add_impact(a, b)
+        heel, toe = self._foot(b.spec.stance_sole)
+        lam = b.impulse   # (Λ_x, Λ_z, Λ_M): the impulse's centre of pressure on the foot
+        self.prog.AddLinearConstraint(COP_MARGIN * heel * lam[1] - lam[2] >= 0.0)
+        self.prog.AddLinearConstraint(COP_MARGIN * toe * lam[1] + lam[2] >= 0.0)
+
+    def _posed_pinned(self, d: _Domain, percent: np.ndarray) -> np.ndarray:
+        """The data posed on the pinned model with the stance foot made flat (its ankle
+        takes the foot's pitch, the rest of the chain keeps its orientation)."""
+        m = d.model
+        lean = self.targets.trunk_lean
+        pin, ankle = m.q_index(PIN), m.q_index(f"{_side(d.spec.stance_sole)}_ankle")
+        row = m.torso_pitch_row
+        out = []
+        for p in percent:
+            q = m.from_full(self.full, _posed_full_q(self.full, self.human, p, lean,
+                                                     self.outputs))
+            q[ankle] += q[pin] * row[pin] / row[ankle]
+            q[pin] = 0.0
+            out.append(q)
+        return np.array(out)
+
+    def make_gait(self, sol: GaitSolution) -> Gait:
+        gait = super().make_gait(sol)
+        gait.description = (
+            "Two-domain HZD gait (ps, pns) of the knee-ankle model (ankles actuated, stance "
+            "foot flat: heel and toe held; flat-foot strikes), optimized with "
+            f"DirectCollocation ({self.options.knots} knots per domain, Bezier degree "
+            f"{self.options.bezier_degree}) to match the human data, ankles included.")
+        return gait
+
+
+def ankle_rms_deg(sol: GaitSolution) -> dict[str, float]:
+    """RMS (deg) of each output against the data over both domains' knots."""
+    sq: dict[str, list[float]] = {j: [] for j in ANKLE_OUTPUTS}
+    for ds, spec in zip(sol.domains, DOMAINS, strict=True):
+        s = ds.times / ds.times[-1]
+        data = human_targets(sol.human, spec, s, ANKLE_OUTPUTS)
+        for i, j in enumerate(ANKLE_OUTPUTS):
+            sq[j].extend((ds.q[:, ds.model.q_index(j)] - data[:, i]) ** 2)
+    return {j: math.degrees(float(np.sqrt(np.mean(v)))) for j, v in sq.items()}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m drake_prosthesis.gait_design.ankle_gait",
+                                description="the knee-ankle flat-foot gait")
+    p.add_argument("--out", type=Path, default=KNEE_ANKLE_GAIT_FILE)
+    p.add_argument("--data", type=Path, default=None)
+    p.add_argument("--solver", choices=("snopt", "ipopt"), default="snopt")
+    p.add_argument("--knots", type=int, default=GaitOptions.knots)
+    p.add_argument("--max-iterations", type=int, default=GaitOptions.max_iterations)
+    args = p.parse_args(argv)
+    try:
+        options = GaitOptions(solver=args.solver, knots=args.knots,
+                              max_iterations=args.max_iterations)
+        problem = AnkleGaitProblem(load_human_gait(args.data), options)
+        sol = problem.solve()
+    except UserError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    rms = ankle_rms_deg(sol)
+    print(f"{sol.solver}: {sol.status} (success {sol.success}) in {sol.solve_time_s:.1f} s, "
+          f"{sol.evaluations} evaluations, cost {sol.cost:.6g}")
+    for j, r in rms.items():
+        print(f"  rms {j:18s} {r:6.2f} deg")
+    for ds in sol.domains:
+        print(f"  {ds.name}: duration {ds.duration:.3f} s, step {ds.step_length:.3f} m")
+    if not sol.success:
+        print("not converged: no gait file written", file=sys.stderr)
+        return 1
+    print(f"wrote {save_gait(sol.gait, args.out)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

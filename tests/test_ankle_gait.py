@@ -1,0 +1,112 @@
+"""The knee-ankle flat-foot gait's program (issue 18 item 1): its pieces against the
+plant's own flat-foot physics (``plant.flat_foot``), without solving.
+
+* the pinned chain's ground-moment input is the moment of the flat foot's heel and
+  toe forces about the sole: with it, the pinned dynamics hold the foot still and
+  give the full model's flat-foot accelerations (the signs of the centre of pressure);
+* the knot constraint's Jacobian (with the centre-of-pressure rows) by finite differences;
+* the impact constraint is the plant's flat-foot impact map.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
+
+from drake_prosthesis.gait_design.ankle_gait import ANKLE_OUTPUTS, AnkleGaitProblem
+from drake_prosthesis.gait_design.mocap import load_human_gait
+from drake_prosthesis.plant.constraints import InterfaceConstraint
+from drake_prosthesis.plant.dynamics import solve_constrained
+from drake_prosthesis.plant.flat_foot import flat_foot_contact
+from drake_prosthesis.plant.impact_map import impact_map
+from drake_prosthesis.plant.stance_pinned import PIN
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return AnkleGaitProblem(load_human_gait())
+
+
+def _flat_pinned_state(d, rng):
+    """A pinned state with the stance foot flat and still (pin q = v = 0)."""
+    m = d.model
+    q, v = rng.normal(scale=0.3, size=m.nq), rng.normal(size=m.nv)
+    q[m.q_index(PIN)] = 0.0
+    v[m.plant.GetJointByName(PIN).velocity_start()] = 0.0
+    return q, v
+
+
+def test_ground_moment_input_is_the_flat_foots_heel_and_toe_moment(full, problem):
+    names = full.joint_names()
+    rng = np.random.default_rng(7)
+    for d in problem.domains:
+        m = d.model
+        side = d.spec.stance_sole.removesuffix("_sole")
+        assert m.actuated[:-1] == full.actuator_names() and m.actuated[-1] == PIN
+        for _ in range(3):
+            q, v = _flat_pinned_state(d, rng)
+            u = 40 * rng.normal(size=len(full.actuator_names()))
+            qf, vf = m.to_full(names, q, v)
+            foot = flat_foot_contact(full, side, full.point_position(qf, d.spec.stance_sole))
+            sol = solve_constrained(full, [InterfaceConstraint(), foot], qf, vf, u)
+            lam = sol.multiplier("lambda_g")              # heel x, heel z, toe z
+            xs = full.point_position(qf, d.spec.stance_sole)[0]
+            xh, xt = (full.point_position(qf, p)[0] for p in (foot.heel, foot.toe))
+            moment = -(xh - xs) * lam[1] - (xt - xs) * lam[2]   # about +y on the foot
+            up = np.append(u, moment)
+            t = m.knot_terms(np.concatenate([q, v]), ())
+            vdot = np.linalg.solve(t.M, m.B @ up + t.rhs)
+            assert abs(vdot[m.plant.GetJointByName(PIN).velocity_start()]) < 1e-8
+            for j in ANKLE_OUTPUTS:
+                assert vdot[m.plant.GetJointByName(j).velocity_start()] == pytest.approx(
+                    sol.vdot[full.v_index(j)], abs=1e-8)
+            assert np.allclose(m.ground_force(q, v, up), [lam[0], lam[1] + lam[2]],
+                               rtol=1e-9, atol=1e-7)
+            # The knot constraint's centre-of-pressure rows read the same sign:
+            # −toe F_z ≤ M ≤ heel F_z ⟺ heel ≤ x_cop − x_sole ≤ toe (x_cop = −M / F_z + x_sole).
+            x_cop = xs - moment / (lam[1] + lam[2])
+            assert x_cop == pytest.approx((xh * lam[1] + xt * lam[2]) / (lam[1] + lam[2]))
+
+
+def test_knot_constraint_gradient_matches_finite_differences(problem):
+    x0 = problem.prog.GetInitialGuess(problem.prog.decision_variables())
+    rng = np.random.default_rng(5)
+    checked = 0
+    for b in problem.prog.GetAllConstraints():
+        c = b.evaluator()
+        if not any(c.get_description().endswith(f"knot_{k}") for k in (0, 6, 12)):
+            continue
+        z = x0[problem.prog.FindDecisionVariableIndices(b.variables())]
+        z = z + 0.01 * rng.normal(size=len(z))
+        J = ExtractGradient(c.Eval(InitializeAutoDiff(z)))
+        Jn = np.array([(c.Eval(z + e) - c.Eval(z - e)) / 2e-6
+                       for e in 1e-6 * np.eye(len(z))]).T
+        assert np.abs(J - Jn).max() < 1e-5 * max(1.0, np.abs(J).max())
+        checked += 1
+    assert checked == 6
+
+
+def test_impact_constraint_is_the_plants_flat_foot_impact_map(full, problem):
+    names = full.joint_names()
+    rng = np.random.default_rng(6)
+    for a, b in ((problem.domains[0], problem.domains[1]),
+                 (problem.domains[1], problem.domains[0])):
+        q, v = _flat_pinned_state(a, rng)
+        side = b.spec.stance_sole.removesuffix("_sole")
+        row, ankle = a.model.swing_pitch_row, a.model.q_index(f"{side}_ankle")
+        q[ankle] -= (row @ q) / row[ankle]      # the swing foot level: a flat strike
+        assert abs(row @ q) < 1e-12
+        qf, vf = a.model.to_full(names, q, v)
+        foot = flat_foot_contact(full, side, full.point_position(qf, b.spec.stance_sole))
+        res = impact_map(full, [InterfaceConstraint(), foot], qf, vf)
+        qb, vb = b.model.from_full(full, qf, res.v_plus)
+        assert abs(vb[b.model.plant.GetJointByName(PIN).velocity_start()]) < 1e-10
+        lam = res.impulse[res.rows["lambda_g"]]
+        xs = full.point_position(qf, b.spec.stance_sole)[0]
+        xh, xt = (full.point_position(qf, p)[0] for p in (foot.heel, foot.toe))
+        assert np.allclose(qb, problem.position_map(a, b) @ q, atol=1e-12)
+        # Heel and toe impulses as the foot's (Λ_x, Λ_z, Λ_M about the sole).
+        Lam = [lam[0], lam[1] + lam[2], -(xh - xs) * lam[1] - (xt - xs) * lam[2]]
+        z = np.concatenate([q, v, vb, Lam])
+        assert np.abs(problem.impact_residual(a, b, z)).max() < 1e-9
