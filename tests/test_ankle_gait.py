@@ -16,6 +16,7 @@ from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 
 from drake_prosthesis.gait_design.ankle_gait import ANKLE_OUTPUTS, AnkleGaitProblem
 from drake_prosthesis.gait_design.mocap import load_human_gait
+from drake_prosthesis.gait_design.optimization import human_targets
 from drake_prosthesis.plant.constraints import InterfaceConstraint
 from drake_prosthesis.plant.dynamics import solve_constrained
 from drake_prosthesis.plant.flat_foot import flat_foot_contact
@@ -110,3 +111,83 @@ def test_impact_constraint_is_the_plants_flat_foot_impact_map(full, problem):
         Lam = [lam[0], lam[1] + lam[2], -(xh - xs) * lam[1] - (xt - xs) * lam[2]]
         z = np.concatenate([q, v, vb, Lam])
         assert np.abs(problem.impact_residual(a, b, z)).max() < 1e-9
+
+
+# --- the committed knee-ankle gait (models/gait/knee_ankle.yaml) ------------------------
+TOL = 1e-6
+
+
+@pytest.fixture(scope="module")
+def knee_ankle_gait():
+    from drake_prosthesis.gait.gait_file import load_gait
+    from drake_prosthesis.gait_design.ankle_gait import KNEE_ANKLE_GAIT_FILE
+    return load_gait(KNEE_ANKLE_GAIT_FILE)
+
+
+def _feet(side):
+    return f"{side}_heel", f"{side}_toe"
+
+
+def test_knee_ankle_gait_contract_and_flat_foot_guards(full, knee_ankle_gait):
+    from drake_prosthesis.gait_design.verification import outputs_on_curve
+    from drake_prosthesis.plant.flat_foot import foot_pitch
+    gait = knee_ankle_gait
+    assert gait.model == full.urdf.name and gait.joint_names == full.joint_names()
+    for d in gait.domains:
+        assert d.outputs == list(ANKLE_OUTPUTS)
+        q, v = np.array(d.guard_q), np.array(d.guard_v)
+        stance = d.stance_foot.removesuffix("_sole")
+        swing = "left" if stance == "prosthesis" else "prosthesis"
+        z0 = full.point_position(q, d.stance_foot)[1]
+        for p in _feet(stance):        # the stance foot flat and still
+            assert abs(full.point_position(q, p)[1] - z0) < TOL
+            assert np.abs(full.point_velocity(q, v, p)).max() < TOL
+        for p in _feet(swing):         # the flat-foot strike: heel and toe on the ground
+            assert abs(full.point_position(q, p)[1] - z0) < TOL, p
+            assert full.point_velocity(q, v, p)[1] < 0.0, p
+        assert abs(foot_pitch(full, q, swing)) < TOL
+        y, y_dot = outputs_on_curve(full, q, v, d)
+        assert np.abs(y).max() < TOL and np.abs(y_dot).max() < TOL
+
+
+def test_knee_ankle_gait_is_impact_invariant_through_the_plants_flat_foot_impacts(
+        full, knee_ankle_gait):
+    """Guard state → the hybrid plant's flat-foot impact map → the next domain starts on
+    its outputs (y = ẏ = 0 at τ = 0), the trailing foot lifts off, the impulse's centre
+    of pressure is on the foot."""
+    from drake_prosthesis.gait.phase_variable import phase
+    from drake_prosthesis.gait_design.verification import outputs_on_curve
+    from drake_prosthesis.plant.hybrid_plant import HumanProsthesisPlant, PlantConfig
+    plant = HumanProsthesisPlant(full, PlantConfig(foot="flat"))
+    gait = knee_ankle_gait
+    for a, b in ((0, 1), (1, 0)):
+        da, db = gait.domains[a], gait.domains[b]
+        q, v = np.array(da.guard_q), np.array(da.guard_v)
+        anchor = full.point_position(q, db.stance_foot)
+        res = impact_map(full, plant.constraints(b, anchor), q, v)
+        ph = phase(full, q, res.v_plus, db.stance_foot, db.theta_plus, db.theta_minus)
+        assert abs(ph.tau) < TOL and ph.tau_dot > 0
+        y, y_dot = outputs_on_curve(full, q, res.v_plus, db)
+        assert np.abs(y).max() < TOL and np.abs(y_dot).max() < 1e-5
+        lam = res.impulse[res.rows["lambda_g"]]        # heel x, heel z, toe z
+        assert lam[1] >= -TOL and lam[2] >= -TOL        # no pull: CoP on the foot
+        assert abs(lam[0]) <= 0.6 * (lam[1] + lam[2])
+        trailing = da.stance_foot.removesuffix("_sole")
+        for p in _feet(trailing):
+            assert full.point_velocity(q, res.v_plus, p)[1] >= -TOL, p
+
+
+def test_knee_ankle_gait_follows_the_data_ankle_within_5_deg_rms(knee_ankle_gait):
+    """Both ankles' Bézier outputs against the data's ankle angle (τ taken as the
+    domain's share of the cycle, as the cost's knots are): RMS ≤ 5°."""
+    from drake_prosthesis.gait_design.optimization import DOMAINS
+    human = load_human_gait()
+    tau = np.linspace(0.0, 1.0, 51)
+    for joint in ("prosthesis_ankle", "left_ankle"):
+        err = []
+        for d, spec in zip(knee_ankle_gait.domains, DOMAINS, strict=True):
+            data = human_targets(human, spec, tau, (joint,))[:, 0]
+            row = d.outputs.index(joint)
+            err.extend(d.curves.evaluate(t)[0][row] - data[k] for k, t in enumerate(tau))
+        rms = np.degrees(np.sqrt(np.mean(np.square(err))))
+        assert rms <= 5.0, (joint, rms)

@@ -35,6 +35,16 @@ socket wrench it feels forward instead (the ``F_f`` input, a generalized force o
 the compensation a human with a socket it can feel has (pressure on the residuum, the
 limb moving in the liner). With a compliant plant it is the plant's own dynamics at the
 felt force; it needs a compliant socket (in a rigid one F_f depends on u_r).
+
+The knee-ankle model (issue 18, flat feet): the human's outputs include its left ankle.
+In ps it is the swing ankle, tracked with the rest. In pns it is the stance ankle, and
+the phase variable (the socket about the left sole) is then a function of the four
+human joints alone: tracking all four makes the decoupling matrix J_y A_r singular on
+the gait (J_y B'(τ) = 0 where τ(B(τ)) = τ). So the stance ankle is not tracked: it is
+a PD about the gait's ankle curve, u_a = −k_p y_a − k_d ẏ_a (``stance_ankle_kp``,
+``stance_ankle_kd``; a human's stance ankle acts as a spring), and the other outputs
+are linearized with the other torques, u_a fed forward. A gait without a human ankle
+output (the paper's model) is unaffected.
 """
 
 
@@ -80,6 +90,9 @@ def stance_pinned_per_domain(model: PlanarModel,
             pinned[domain] = StancePinnedDynamics(model, cs[1].frame)
     return pinned
 
+#: The human's ankle: its stance ankle in pns (knee-ankle model).
+STANCE_ANKLE = "left_ankle"
+
 #: ``HumanControlConfig.socket``: how the human's model treats the socket.
 HUMAN_SOCKET_MODELS = ("rigid", "felt-force")
 
@@ -99,6 +112,10 @@ class HumanControlConfig:
     #: The human's socket model: "rigid" (the interface a constraint, the paper's) or
     #: "felt-force" (the socket wrench it feels fed forward; a compliant plant socket).
     socket: str = "rigid"
+    #: PD on the human's stance ankle about its gait curve (knee-ankle gait, pns; N m/rad,
+    #: N m s/rad): the stance ankle is not a tracked output (see the module docstring).
+    stance_ankle_kp: float = 400.0
+    stance_ankle_kd: float = 10.0
 
     def validate(self, path: str) -> None:
         if self.socket not in HUMAN_SOCKET_MODELS:
@@ -152,6 +169,15 @@ class HumanController(LeafSystem):
         self.model, self.constraints, self.config = model, dict(constraints), config
         self.gaits = {i: gait.domain(name).human_part() for i, name in enumerate(DOMAINS)}
         self._r, self._s = model.actuator_split()
+        # The stance ankle's row in the domain's outputs and its column in u_r (pns of a
+        # knee-ankle gait only): PD, not tracked.
+        names = model.actuator_names()
+        self._ankle_pd = {}
+        for i, name in enumerate(DOMAINS):
+            outputs = self.gaits[i].outputs
+            if name == "pns" and STANCE_ANKLE in outputs and STANCE_ANKLE in names:
+                self._ankle_pd[i] = (outputs.index(STANCE_ANKLE),
+                                     [names[c] for c in self._r].index(STANCE_ANKLE))
         self.x_port = self.DeclareVectorInputPort("x", self.model.nq + self.model.nv)
         self.u_s_port = self.DeclareVectorInputPort("u_s", len(self._s))
         self.domain_port = self.DeclareVectorInputPort("domain", 1)
@@ -199,8 +225,27 @@ class HumanController(LeafSystem):
         if self._felt:
             qdd_drift = qdd_drift + self._felt_response(q, v, domain, F_f)
         nu = self.output_acceleration(out)
+        if domain in self._ankle_pd:
+            return self._with_stance_ankle_pd(out, A_u, qdd_drift, nu, domain), out.y
         A = out.J @ A_u[:, self._r]
         return solve(A, nu - out.J @ qdd_drift - out.Jdot_v), out.y
+
+    def _with_stance_ankle_pd(self, out: OutputTerms, A_u: np.ndarray, qdd_drift: np.ndarray,
+                              nu: np.ndarray, domain: int) -> np.ndarray:
+        """u_r with the stance ankle's torque by PD on its output and the other outputs
+        linearized by the other torques (the ankle's torque in their drift)."""
+        row, col = self._ankle_pd[domain]
+        u_a = -self.config.stance_ankle_kp * out.y[row] - self.config.stance_ankle_kd * \
+            out.y_dot[row]
+        rows = [i for i in range(len(out.y)) if i != row]
+        r = np.asarray(self._r)
+        rest = [c for c in range(len(r)) if c != col]
+        drift = qdd_drift + A_u[:, r[col]] * u_a
+        u = np.zeros(len(r))
+        u[col] = u_a
+        u[rest] = solve(out.J[rows] @ A_u[:, r[rest]],
+                        nu[rows] - out.J[rows] @ drift - out.Jdot_v[rows])
+        return u
 
     def affine_response(self, q: np.ndarray, v: np.ndarray, domain: int
                         ) -> tuple[np.ndarray, np.ndarray]:
@@ -228,6 +273,13 @@ class HumanController(LeafSystem):
         of the prosthesis torque it is (the same solve, for every u_s at once)."""
         out = output_terms(self.model, q, v, self.gaits[domain])
         A_u, a = self.affine_response(q, v, domain)
+        if domain in self._ankle_pd:   # affine in u_s: the law at u_s = 0 and at each unit
+            base = self._with_stance_ankle_pd(out, A_u, a, self.output_acceleration(out),
+                                              domain)
+            K = np.column_stack([self._with_stance_ankle_pd(
+                out, A_u, a + A_u[:, self._s] @ e, self.output_acceleration(out), domain) - base
+                for e in np.eye(len(self._s))])
+            return K, base
         A = out.J @ A_u[:, self._r]
         rhs = np.column_stack([-out.J @ A_u[:, self._s],
                                self.output_acceleration(out) - out.J @ a - out.Jdot_v])
