@@ -72,12 +72,27 @@ class AnklePDConfig:
     torque_limit_nm: float = 175.0
     ps: AnkleSetPoints = dc.field(default_factory=AnkleSetPoints)
     pns: AnkleSetPoints = dc.field(default_factory=AnkleSetPoints)
+    #: 0: the schedules ``ps`` and ``pns`` as given; n >= 2: n set points per domain
+    #: sampled from the gait's ankle output instead (``schedule_from_gait``).
+    from_gait_points: int = 0
 
     def validate(self, path: str) -> None:
         for name in ("kp_nm_per_rad", "kd_nm_s_per_rad", "torque_limit_nm"):
             value = getattr(self, name)
             if not (value >= 0 and math.isfinite(value)):
                 raise UserError(f"{path}{name} must be a finite number >= 0, got {value}")
+        if self.from_gait_points == 1 or self.from_gait_points < 0:
+            raise UserError(f"{path}from_gait_points must be 0 or >= 2, "
+                            f"got {self.from_gait_points}")
+
+    def with_gait(self, ps: DomainGait, pns: DomainGait) -> "AnklePDConfig":
+        """This config with its schedules from the gait's ankle outputs when
+        ``from_gait_points`` asks for it (unchanged otherwise)."""
+        if not self.from_gait_points:
+            return self
+        n = self.from_gait_points
+        return dc.replace(self, ps=schedule_from_gait(ps, n), pns=schedule_from_gait(pns, n),
+                          from_gait_points=0)
 
     def schedule(self, domain: int) -> AnkleSetPoints:
         return {PS: self.ps, PNS: self.pns}[int(domain)]

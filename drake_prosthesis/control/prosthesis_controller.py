@@ -44,6 +44,7 @@ from pydrake.systems.framework import LeafSystem
 
 from drake_prosthesis.common.config_io import require_positive
 from drake_prosthesis.common.errors import UserError
+from drake_prosthesis.control.ankle_pd import ANKLE, AnklePDConfig, ankle_pd_torque
 from drake_prosthesis.control.id_clf_qp import IDCLFQP, QP_BACKENDS, QPWeights
 from drake_prosthesis.control.impedance import (
     UNSET,
@@ -240,6 +241,15 @@ class ProsthesisControlConfig:
     #: The impedance FSM's parameter file (``impedance`` laws; "" = the packaged
     #: ``data/impedance_fsm.yaml``, its sources stated in it).
     impedance_file: str = ""
+    #: The prosthesis's own model of its stance foot (``ProsthesisSubsystem``): "point"
+    #: (the paper's simulation) or "flat" (heel and toe held: the knee-ankle hardware).
+    foot: str = "point"
+    #: The ankle of a knee-ankle prosthesis: "output" (tracked with the knee where the
+    #: gait has an ankle output) or "pd" (the paper's hardware, §IV-V: the
+    #: varying-set-point PD of ``ankle_pd``, in both domains; the knee's law alone
+    #: tracks, its QP with the ankle's torque fixed).
+    ankle: str = "output"
+    ankle_pd: AnklePDConfig = dc.field(default_factory=AnklePDConfig)
 
     def validate(self, path: str) -> None:
         for name, valid in (("stance", STANCE_LAWS), ("swing", SWING_LAWS),
@@ -267,6 +277,12 @@ class ProsthesisControlConfig:
                             f"got {self.fault_hold_s}")
         if self.uses_impedance:
             load_impedance(self.impedance_file)  # a bad file: its one-line error
+        if self.foot not in ("point", "flat") or self.ankle not in ("output", "pd"):
+            raise UserError(f"{path}foot must be point or flat and {path}ankle output or "
+                            f"pd (got '{self.foot}', '{self.ankle}')")
+        if self.ankle == "pd" and self.swing in MODEL_SWING_LAWS:
+            raise UserError(f"{path}ankle pd needs a model-free swing law ({path}swing: pd): "
+                            "the swing feedback linearization drives every prosthesis joint")
 
     @property
     def uses_impedance(self) -> bool:
@@ -318,6 +334,18 @@ class ProsthesisController(LeafSystem):
         self.faults = faults or FaultConfig()
         self.gait_ps = gait.domain("ps").prosthesis_part()
         self.gait_pns = gait.domain("pns").prosthesis_part()
+        #: The ankle under the varying-set-point PD: (its u column, q and v index), or None.
+        self.ankle_pd, self._ankle = None, None
+        if config.ankle == "pd":
+            if ANKLE not in self.model.actuator_names():
+                raise UserError("prosthesis.ankle pd needs a model with the prosthesis ankle "
+                                "(model_config: full)")
+            self.ankle_pd = config.ankle_pd.with_gait(self.gait_ps, self.gait_pns)
+            self._ankle = (self.model.actuator_names().index(ANKLE),
+                           self.model.q_index(ANKLE), self.model.v_index(ANKLE))
+            knee_only = [j for j in self.gait_ps.outputs if j != ANKLE]
+            self.gait_ps, self.gait_pns = (g.subset(knee_only)
+                                           for g in (self.gait_ps, self.gait_pns))
         if config.swing in MODEL_SWING_LAWS:
             self.gait_pns = offset_swing_knee_end(
                 self.gait_pns, math.radians(config.swing_knee_end_offset_deg))
@@ -447,6 +475,8 @@ class ProsthesisController(LeafSystem):
                 memory.prior_held = memory.prior_captured = 1.0
         else:
             cmd = self._swing(context, q, v, d)
+        if self._ankle is not None:
+            cmd = dc.replace(cmd, u=self._with_ankle(cmd.u, domain, d.tau, q, v))
         swing_u = held.swing_u
         if domain != PS and self.config.swing in MODEL_SWING_LAWS and not d.fallback:
             # The law's own torque, held as swing_hold says. Not extrapolated from a
@@ -464,6 +494,37 @@ class ProsthesisController(LeafSystem):
         d.u = u[0]
         socket = cmd.force if cmd.socket is None else cmd.socket
         return Held(u, cmd.JtL, cmd.force, socket, d[:], memory[:], prior, swing_u)
+
+    def _ankle_torque(self, domain: int, tau: float, q, v) -> float:
+        """The ankle's varying-set-point PD (``ankle_pd``) at the domain's phase τ."""
+        _, iq, iv = self._ankle
+        return ankle_pd_torque(self.ankle_pd, domain, tau, float(q[iq]), float(v[iv]))
+
+    def _with_ankle(self, u: np.ndarray, domain: int, tau: float, q, v) -> np.ndarray:
+        """The knee law's torque (knee only, or both with the ankle's to replace) with
+        the ankle's PD torque in its column."""
+        col = self._ankle[0]
+        full = np.zeros(self.nu)
+        others = [i for i in range(self.nu) if i != col]
+        u = np.asarray(u, float)
+        full[others] = u if len(u) == len(others) else u[others]
+        full[col] = self._ankle_torque(domain, tau, q, v)
+        return full
+
+    def _ankle_fixed(self, q, v, force: np.ndarray, force_per_u: np.ndarray | None
+                     ) -> tuple[np.ndarray, np.ndarray]:
+        """The QP's interaction term with the ankle's torque fixed at its PD value: B̄_a u_a
+        moves to the known side of eq. 4 and the QP's ankle column is taken out of it
+        (its variable then enters only W(Υ); ``_with_ankle`` replaces it)."""
+        col = self._ankle[0]
+        out = output_terms(self.model, q, v, self.gait_ps)
+        B_a = self.model.B[:, col]
+        per_u = np.zeros((self.nv, self.nu)) if force_per_u is None else np.array(force_per_u)
+        u_a = self._ankle_torque(PS, out.tau, q, v)
+        if force_per_u is not None:   # the affine term at the fixed ankle torque
+            force = force + per_u[:, col] * u_a
+        per_u[:, col] = -B_a
+        return force + B_a * u_a, per_u
 
     def _invalid_measurement(self, held: Held, domain: int) -> Held:
         """A NaN reading: hold the last torque for ``fault_hold_s``, then zero torque.
@@ -552,7 +613,11 @@ class ProsthesisController(LeafSystem):
             force = self._force(context, q, v, which)
         else:
             force = np.zeros(self.nv) if kind == "zero" else prior
-        r = self.qp.solve(q, v, self.gait_ps, force, force_per_u)
+        if self._ankle is not None:
+            qp_force, qp_per_u = self._ankle_fixed(q, v, force, force_per_u)
+            r = self.qp.solve(q, v, self.gait_ps, qp_force, qp_per_u)
+        else:
+            r = self.qp.solve(q, v, self.gait_ps, force, force_per_u)
         socket = None
         if law in NET_FORCE_LAWS:  # the physical socket force, as Fig. 4b compares it
             socket = self.net_force_port.Eval(context) - (r.J_h.T @ r.lam if r.success else 0)

@@ -23,6 +23,7 @@ from drake_prosthesis.models.names import (
     SOCKET_FRAME,
 )
 from drake_prosthesis.plant.constraints import PointContact, stack
+from drake_prosthesis.plant.flat_foot import FOOT_MODELS, flat_foot_contact
 from drake_prosthesis.plant.planar_model import PlanarModel
 
 
@@ -36,12 +37,21 @@ class SubsystemState:
 
 
 class ProsthesisSubsystem:
-    """Eq. 4-5 on the generated ``prosthesis`` model (floating base at the socket)."""
+    """Eq. 4-5 on the generated ``prosthesis`` model (floating base at the socket).
 
-    def __init__(self, model: PlanarModel):
+    ``foot``: the stance foot of eq. 5, "point" (its sole pinned, the paper's
+    simulation) or "flat" (heel and toe held, the hardware's; ``plant.flat_foot``;
+    a model with the ankle).
+    """
+
+    def __init__(self, model: PlanarModel, foot: str = "point"):
         self.model = model
         self.joints = [j for j in PROSTHESIS_JOINTS if model.has_joint(j)]
         self.q_order = [model.q_index(j) for j in (*BASE_JOINTS, *self.joints)]
+        if foot not in FOOT_MODELS:
+            raise ValueError(f"foot must be one of {FOOT_MODELS}, not {foot!r}")
+        self.foot = foot
+        self._flat = flat_foot_contact(model, "prosthesis") if foot == "flat" else None
 
     def interaction_jacobian(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """J̄_f(q̄): 3 × η̄, rows (F_x, F_z, M_y) in the socket frame."""
@@ -49,6 +59,8 @@ class ProsthesisSubsystem:
 
     def stance_constraints(self, anchor=(0.0, 0.0), point: str = PROSTHESIS_SOLE):
         """The stance foot's holonomic constraint of eq. 5 (ps domain)."""
+        if self._flat is not None:
+            return [dc.replace(self._flat, anchor=(float(anchor[0]), float(anchor[1])))]
         return [PointContact(point, anchor)]
 
     def dynamics_residual(self, s: SubsystemState, u_s: np.ndarray, lam_h: np.ndarray,

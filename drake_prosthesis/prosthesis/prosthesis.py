@@ -201,11 +201,12 @@ class Prosthesis(Diagram):
     def _controller(self, gait: Gait, params: ProsthesisParams,
                     factory: ControllerFactory | None) -> LeafSystem:
         sub = self._controller_model()
-        args = (ProsthesisSubsystem(sub), gait, torque_limits(params, sub.actuator_names()),
-                self.config)
+        foot = self.config.foot   # its model of its stance foot: point or flat
+        args = (ProsthesisSubsystem(sub, foot), gait,
+                torque_limits(params, sub.actuator_names()), self.config)
         controller = (factory(*args) if factory is not None
                       else ProsthesisController(*args, faults=self.faults, stance_subsystem=(
-                          ProsthesisSubsystem(self._stance_model(gait)) if self.reflected
+                          ProsthesisSubsystem(self._stance_model(gait), foot) if self.reflected
                           else None)))
         check_controller(controller)
         return controller

@@ -15,9 +15,11 @@ from pydrake.common.yaml import yaml_load
 
 from drake_prosthesis.common.config_io import load_typed, require_positive, validate_tree
 from drake_prosthesis.common.errors import UserError
+from drake_prosthesis.control.ankle_pd import AnklePDConfig
 from drake_prosthesis.control.human_controller import HumanControlConfig
 from drake_prosthesis.control.prosthesis_controller import STANCE_LAWS, WHOLE_STRIDE_LAWS
 from drake_prosthesis.control.reflected_inertia import ReflectedInertiaConfig
+from drake_prosthesis.gait.gait_file import REPO_GAIT_DIR
 from drake_prosthesis.hardware.faults import SENSOR_FAULTS, FaultConfig
 from drake_prosthesis.hardware.hardware_config import HardwareConfig
 from drake_prosthesis.models.model_error import ModelError
@@ -177,11 +179,35 @@ def _paper_hardware() -> ScenarioConfig:
     return config
 
 
-SCENARIOS = {"passive": _passive, "paper-sim": _paper_sim, "paper-hardware": _paper_hardware}
+def _paper_hardware_ankle() -> ScenarioConfig:
+    """The paper's hardware (§V) with its knee-ankle prosthesis (issue 18): the full model
+    (η = 12, ankles actuated), both stance feet flat (``plant.foot: flat``; the plant's
+    reference KKT path), the knee-ankle gait (``models/gait/knee_ankle.yaml``), the
+    prosthesis ankle under the varying-set-point PD (§IV; 9 set points per domain from
+    the gait's ankle output), the knee's stance law on the prosthesis's flat-foot model
+    with its base from the knee and ankle encoders (§IV: "assuming the foot is flat on
+    the ground"), and the human's left ankle actuated by the human controller (tracked
+    in swing, a PD about its curve in its stance)."""
+    config = _paper_hardware()
+    config.name = "paper-hardware-ankle"
+    config.model_config = "full"
+    config.gait_file = str(REPO_GAIT_DIR / "knee_ankle.yaml")
+    config.plant.foot = "flat"
+    config.prosthesis.foot = "flat"
+    config.prosthesis.ankle = "pd"
+    config.prosthesis.ankle_pd = AnklePDConfig(from_gait_points=9)
+    config.prosthesis.hardware.base_pitch_from = "flat-foot"
+    return config
+
+
+SCENARIOS = {"passive": _passive, "paper-sim": _paper_sim, "paper-hardware": _paper_hardware,
+             "paper-hardware-ankle": _paper_hardware_ankle}
 CONTROLLERS = {"passive": ("zero-torque",), "paper-sim": STANCE_LAWS,
                "paper-hardware": ("pd", "id-clf-qp", "id-clf-qp-fest", "id-clf-qp-fest-ri",
                                   "id-clf-qp-mo", "id-clf-qp-mo-ri", "id-clf-qp-lc",
-                                  "id-clf-qp-lc-x", "impedance")}
+                                  "id-clf-qp-lc-x", "impedance"),
+               "paper-hardware-ankle": ("pd", "id-clf-qp", "id-clf-qp-fest",
+                                        "id-clf-qp-fest-ri")}
 
 
 def scenario_names() -> list[str]:
