@@ -39,7 +39,10 @@ from pathlib import Path
 import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 
+from drake_prosthesis.common.config_io import dump_typed
 from drake_prosthesis.common.errors import UserError
+from drake_prosthesis.common.files import write_text
+from drake_prosthesis.control.ankle_pd import AnklePDConfig, AnkleSetPoints
 from drake_prosthesis.gait.gait_file import REPO_GAIT_DIR, Gait, save_gait
 from drake_prosthesis.gait_design.mocap import load_human_gait
 from drake_prosthesis.gait_design.optimization import (
@@ -51,6 +54,7 @@ from drake_prosthesis.gait_design.optimization import (
     _Domain,
     _posed_full_q,
     human_targets,
+    stance_angle,
 )
 from drake_prosthesis.gait_design.pinned_model import PinnedModel
 from drake_prosthesis.models.names import PITCH
@@ -63,6 +67,11 @@ ANKLE_OUTPUTS = ("left_hip", "left_knee", "left_ankle", "right_hip", "prosthesis
 #: The pin's input: the ground's moment on the flat stance foot about its sole (N m, +y).
 GROUND_MOMENT = "ground_moment"
 KNEE_ANKLE_GAIT_FILE = REPO_GAIT_DIR / "knee_ankle.yaml"
+#: The prosthesis ankle PD whose set points reproduce the gait's ankle torque.
+KNEE_ANKLE_PD_FILE = REPO_GAIT_DIR / "knee_ankle_ankle_pd.yaml"
+#: Its gains (N m/rad, N m s/rad): ESTIMATES (the paper gives none), near a human
+#: ankle's stance quasi-stiffness.
+ANKLE_PD_GAINS = (400.0, 5.0)
 #: The centre of pressure stays this fraction of the way from the sole to heel / toe.
 COP_MARGIN = 0.8
 
@@ -185,6 +194,27 @@ def ankle_rms_deg(sol: GaitSolution) -> dict[str, float]:
     return {j: math.degrees(float(np.sqrt(np.mean(v)))) for j, v in sq.items()}
 
 
+def ankle_pd_from_solution(sol: GaitSolution, kp: float, kd: float,
+                           joint: str = "prosthesis_ankle") -> AnklePDConfig:
+    """The ankle PD whose set points reproduce the optimized ankle torque on the orbit:
+    at each knot, θ_sp = θ + (u + K_d θ̇) / K_p, so that −K_p (θ − θ_sp) − K_d θ̇ = u
+    there (the set points over the knots' phase τ; a varying set point, not a
+    trajectory: off the orbit the PD is a spring about them)."""
+    schedules = []
+    for ds in sol.domains:
+        m = ds.model
+        iq, iv = m.q_index(joint), m.plant.GetJointByName(joint).velocity_start()
+        iu = m.actuated.index(joint)
+        theta = np.array([stance_angle(m, q, v)[0] for q, v in zip(ds.q, ds.v, strict=True)])
+        tau = np.clip((theta - ds.theta_plus) / (ds.theta_minus - ds.theta_plus), 0.0, 1.0)
+        sp = ds.q[:, iq] + (ds.u[:, iu] + kd * ds.v[:, iv]) / kp
+        keep = np.concatenate([[True], np.diff(tau) > 1e-9])   # strictly increasing τ
+        schedules.append(AnkleSetPoints([float(f"{t:.9g}") for t in tau[keep]],
+                                        [float(f"{math.degrees(x):.9g}") for x in sp[keep]]))
+    return AnklePDConfig(kp_nm_per_rad=kp, kd_nm_s_per_rad=kd, ps=schedules[0],
+                         pns=schedules[1])
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m drake_prosthesis.gait_design.ankle_gait",
                                 description="the knee-ankle flat-foot gait")
@@ -213,6 +243,12 @@ def main(argv: list[str] | None = None) -> int:
         print("not converged: no gait file written", file=sys.stderr)
         return 1
     print(f"wrote {save_gait(sol.gait, args.out)}")
+    pd = ankle_pd_from_solution(sol, *ANKLE_PD_GAINS)
+    pd_file = args.out.with_name(f"{args.out.stem}_ankle_pd.yaml")
+    header = ("# The prosthesis ankle's varying-set-point PD for the gait beside it: set points "
+              "that reproduce its ankle torque on the orbit (ankle_gait.ankle_pd_from_solution)."
+              " Gains: estimates.\n")
+    print(f"wrote {write_text(pd_file, header + dump_typed(pd))}")
     return 0
 
 

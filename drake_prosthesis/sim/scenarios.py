@@ -180,14 +180,15 @@ def _paper_hardware() -> ScenarioConfig:
 
 
 def _paper_hardware_ankle() -> ScenarioConfig:
-    """The paper's hardware (§V) with its knee-ankle prosthesis (issue 18): the full model
-    (η = 12, ankles actuated), both stance feet flat (``plant.foot: flat``; the plant's
-    reference KKT path), the knee-ankle gait (``models/gait/knee_ankle.yaml``), the
-    prosthesis ankle under the varying-set-point PD (§IV; 9 set points per domain from
-    the gait's ankle output), the knee's stance law on the prosthesis's flat-foot model
-    with its base from the knee and ankle encoders (§IV: "assuming the foot is flat on
-    the ground"), and the human's left ankle actuated by the human controller (tracked
-    in swing, a PD about its curve in its stance)."""
+    """The paper's hardware (§V) with its knee-ankle prosthesis (issue 18): the full
+    model (η = 12, ankles actuated), both stance feet flat (``plant.foot: flat``; the
+    plant's reference KKT path), the knee-ankle gait (``models/gait/knee_ankle.yaml``),
+    the prosthesis ankle under the varying-set-point PD (§IV; its set points those that
+    reproduce the gait's ankle torque on the orbit, ``knee_ankle_ankle_pd.yaml``, written
+    with the gait by ``gait_design.ankle_gait``), the knee's stance law on the
+    prosthesis's flat-foot model with its base from the knee and ankle encoders (§IV:
+    "assuming the foot is flat on the ground"), and the human's left ankle actuated by
+    the human controller (tracked in swing, a PD about its curve in its stance)."""
     config = _paper_hardware()
     config.name = "paper-hardware-ankle"
     config.model_config = "full"
@@ -195,7 +196,11 @@ def _paper_hardware_ankle() -> ScenarioConfig:
     config.plant.foot = "flat"
     config.prosthesis.foot = "flat"
     config.prosthesis.ankle = "pd"
-    config.prosthesis.ankle_pd = AnklePDConfig(from_gait_points=9)
+    pd_file = REPO_GAIT_DIR / "knee_ankle_ankle_pd.yaml"
+    if not pd_file.exists():
+        raise UserError(f"{pd_file} not found: make it with `python -m "
+                        "drake_prosthesis.gait_design.ankle_gait`")
+    config.prosthesis.ankle_pd = load_typed(AnklePDConfig, filename=pd_file)
     config.prosthesis.hardware.base_pitch_from = "flat-foot"
     return config
 
