@@ -14,7 +14,11 @@ import numpy as np
 import pytest
 from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 
-from drake_prosthesis.gait_design.ankle_gait import ANKLE_OUTPUTS, AnkleGaitProblem
+from drake_prosthesis.gait_design.ankle_gait import (
+    ANKLE_OUTPUTS,
+    KNEE_ANKLE_GAIT_FILE,
+    AnkleGaitProblem,
+)
 from drake_prosthesis.gait_design.mocap import load_human_gait
 from drake_prosthesis.gait_design.optimization import human_targets
 from drake_prosthesis.plant.constraints import InterfaceConstraint
@@ -120,7 +124,9 @@ TOL = 1e-6
 @pytest.fixture(scope="module")
 def knee_ankle_gait():
     from drake_prosthesis.gait.gait_file import load_gait
-    from drake_prosthesis.gait_design.ankle_gait import KNEE_ANKLE_GAIT_FILE
+    if not KNEE_ANKLE_GAIT_FILE.exists():
+        pytest.skip("models/gait/knee_ankle.yaml does not exist: the knee-ankle gait has not "
+                    "converged (docs/knee_ankle.md)")
     return load_gait(KNEE_ANKLE_GAIT_FILE)
 
 

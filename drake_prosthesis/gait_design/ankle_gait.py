@@ -37,13 +37,20 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
 
 from drake_prosthesis.common.config_io import dump_typed
 from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.common.files import write_text
 from drake_prosthesis.control.ankle_pd import AnklePDConfig, AnkleSetPoints
-from drake_prosthesis.gait.gait_file import REPO_GAIT_DIR, Gait, save_gait
+from drake_prosthesis.gait.bezier import fit_bezier
+from drake_prosthesis.gait.gait_file import (
+    DEFAULT_GAIT_FILE,
+    REPO_GAIT_DIR,
+    Gait,
+    load_gait,
+    save_gait,
+)
 from drake_prosthesis.gait_design.mocap import load_human_gait
 from drake_prosthesis.gait_design.optimization import (
     DOMAINS,
@@ -72,6 +79,8 @@ KNEE_ANKLE_PD_FILE = REPO_GAIT_DIR / "knee_ankle_ankle_pd.yaml"
 #: Its gains (N m/rad, N m s/rad): ESTIMATES (the paper gives none), near a human
 #: ankle's stance quasi-stiffness.
 ANKLE_PD_GAINS = (400.0, 5.0)
+#: The swing ankle's torque bound in the gait (N m; a human's is a few N m in swing).
+SWING_ANKLE_TORQUE_NM = 20.0
 #: The centre of pressure stays this fraction of the way from the sole to heel / toe.
 COP_MARGIN = 0.8
 
@@ -86,6 +95,14 @@ class AnkleGaitProblem(GaitProblem):
     config = "full"
     outputs = ANKLE_OUTPUTS
     impulse_size = 3
+
+    def __init__(self, human, options: GaitOptions | None = None, params=None,
+                 seed: Gait | None = None):
+        """``seed``: a point-foot gait (the default one) to start from, its feet made flat
+        (hips and knees from its Bézier outputs, both ankles keeping their feet level;
+        velocities by differences, torques by inverse dynamics); None: the data posed."""
+        self.seed = seed
+        super().__init__(human, options, params)
 
     def _pinned_model(self, spec: DomainSpec) -> PinnedModel:
         return PinnedModel(self.params, spec.stance_sole, spec.swing_sole, self.config,
@@ -110,8 +127,13 @@ class AnkleGaitProblem(GaitProblem):
         super()._add_domain_constraints(d)
         m, prog = d.model, self.prog
         pin_q, pin_v = m.q_index(PIN), m.nq + m.plant.GetJointByName(PIN).velocity_start()
+        swing_ankle = m.actuated.index(f"{_side(d.spec.swing_sole)}_ankle")
         for k in range(d.n):   # the stance foot flat and still
             prog.AddBoundingBoxConstraint(0.0, 0.0, d.x(k)[[pin_q, pin_v]])
+            # The swing foot (about 1 kg, 0.005 kg m² about the ankle) needs a few N m:
+            # the 0.8 × 400 N m box would leave its collocation badly scaled.
+            prog.AddBoundingBoxConstraint(-SWING_ANKLE_TORQUE_NM, SWING_ANKLE_TORQUE_NM,
+                                          d.u(k)[swing_ankle])
         # The flat-foot strike: the swing foot level at the guard.
         prog.AddLinearEqualityConstraint(m.swing_pitch_row.reshape(1, -1), [0.0],
                                          d.q(d.n - 1))
@@ -173,6 +195,68 @@ class AnkleGaitProblem(GaitProblem):
             out.append(q)
         return np.array(out)
 
+    def _set_initial_guess(self) -> None:
+        super()._set_initial_guess()
+        if self.seed is not None:
+            for d in self.domains:
+                self._seed_domain(d, self.seed.domain(d.spec.name))
+
+    def _flat_feet(self, q_full: np.ndarray) -> np.ndarray:
+        """q_full with both ankles turned so that both feet are level."""
+        q = q_full.copy()
+        for side in ("left", "prosthesis"):
+            i = self.full.q_index(f"{side}_ankle")
+            p0 = self.full.frame_pitch(q, f"{side}_foot")
+            q[i] += 1e-3
+            slope = (self.full.frame_pitch(q, f"{side}_foot") - p0) / 1e-3
+            q[i] -= 1e-3 + p0 / slope
+        return q
+
+    def _seed_domain(self, d: _Domain, dg) -> None:
+        """The initial guess of one domain from the point-foot gait ``dg``."""
+        point = PinnedModel(self.params, d.spec.stance_sole, d.spec.swing_sole)
+        sim_names = [n for n in self.full_names if not n.endswith("_ankle")]
+        m, n, T = d.model, d.n, dg.duration_s
+
+        def pinned_q(tau: float) -> np.ndarray:
+            q = np.zeros(point.nq)
+            y = dg.curves.evaluate(float(np.clip(tau, 0.0, 1.0)))[0]
+            for j, name in enumerate(dg.outputs):
+                q[point.q_index(name)] = y[j]
+            target = dg.theta_plus + tau * (dg.theta_minus - dg.theta_plus)
+            ip = point.q_index(PIN)
+            for _ in range(20):   # the pin (stance foot pitch) that puts θ at τ
+                th = stance_angle(point, q, np.zeros(point.nq))[0]
+                q[ip] += 1e-6
+                dth = (stance_angle(point, q, np.zeros(point.nq))[0] - th) / 1e-6
+                q[ip] -= 1e-6 + (th - target) / dth
+            qs = point.to_full(sim_names, q)
+            qf = np.zeros(self.full.nq)
+            for name, value in zip(sim_names, qs, strict=True):
+                qf[self.full.q_index(name)] = value
+            return m.from_full(self.full, self._flat_feet(qf))
+
+        s = np.linspace(0.0, 1.0, n)
+        fine = np.linspace(0.0, 1.0, 12 * (n - 1) + 1)   # the knots among them
+        qf = np.array([pinned_q(t) for t in fine])
+        vf = np.gradient(qf, fine * T, axis=0, edge_order=2)
+        af = np.gradient(vf, fine * T, axis=0, edge_order=2)
+        q, v, a = qf[::12], vf[::12], af[::12]
+        forces = MultibodyForces(m.plant)
+        for k in range(n):
+            m.plant.SetPositions(m.context, q[k])
+            m.plant.SetVelocities(m.context, v[k])
+            tau_id = m.plant.CalcInverseDynamics(m.context, a[k], forces)
+            u = np.linalg.lstsq(m.B, tau_id, rcond=None)[0]
+            self.prog.SetInitialGuess(d.x(k), np.concatenate([q[k], v[k]]))
+            self.prog.SetInitialGuess(d.u(k), np.clip(u, -m.effort_limits, m.effort_limits))
+        for k in range(n - 1):
+            self.prog.SetInitialGuess(d.dircol.time_step(k)[0], T / (n - 1))
+        self.prog.SetInitialGuess(d.alpha, fit_bezier(s, q[:, d.out_q],
+                                                      self.options.bezier_degree))
+        self.prog.SetInitialGuess(d.theta, [stance_angle(m, q[0], v[0])[0],
+                                            stance_angle(m, q[-1], v[-1])[0]])
+
     def make_gait(self, sol: GaitSolution) -> Gait:
         gait = super().make_gait(sol)
         gait.description = (
@@ -215,6 +299,20 @@ def ankle_pd_from_solution(sol: GaitSolution, kp: float, kd: float,
                          pns=schedules[1])
 
 
+def most_violated(sol: GaitSolution) -> list[tuple[float, str]]:
+    """The constraints violated at the solver's point, largest first (a diagnosis)."""
+    prog, x = sol.prog, sol.result.GetSolution(sol.prog.decision_variables())
+    out = []
+    for b in prog.GetAllConstraints():
+        value = np.atleast_1d(prog.EvalBinding(b, x))
+        c = b.evaluator()
+        viol = np.maximum(c.lower_bound() - value, 0) + np.maximum(value - c.upper_bound(), 0)
+        if viol.size and viol.max() > 1e-6:
+            name = c.get_description() or type(c).__name__
+            out.append((float(viol.max()), f"{name} (row {int(np.argmax(viol))})"))
+    return sorted(out, reverse=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m drake_prosthesis.gait_design.ankle_gait",
                                 description="the knee-ankle flat-foot gait")
@@ -223,11 +321,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--solver", choices=("snopt", "ipopt"), default="snopt")
     p.add_argument("--knots", type=int, default=GaitOptions.knots)
     p.add_argument("--max-iterations", type=int, default=GaitOptions.max_iterations)
+    p.add_argument("--seed", choices=("data", "point-foot"), default="point-foot",
+                   help="initial guess: the data posed, or the default point-foot gait "
+                        "with its feet made flat")
     args = p.parse_args(argv)
     try:
         options = GaitOptions(solver=args.solver, knots=args.knots,
                               max_iterations=args.max_iterations)
-        problem = AnkleGaitProblem(load_human_gait(args.data), options)
+        seed = load_gait(DEFAULT_GAIT_FILE) if args.seed == "point-foot" else None
+        problem = AnkleGaitProblem(load_human_gait(args.data), options, seed=seed)
         sol = problem.solve()
     except UserError as e:
         print(f"error: {e}", file=sys.stderr)
@@ -240,6 +342,8 @@ def main(argv: list[str] | None = None) -> int:
     for ds in sol.domains:
         print(f"  {ds.name}: duration {ds.duration:.3f} s, step {ds.step_length:.3f} m")
     if not sol.success:
+        for viol, name in most_violated(sol)[:12]:
+            print(f"  violated {viol:10.3g}  {name}")
         print("not converged: no gait file written", file=sys.stderr)
         return 1
     print(f"wrote {save_gait(sol.gait, args.out)}")
