@@ -246,6 +246,7 @@ class AnkleGaitProblem(GaitProblem):
         for k in range(n):
             m.plant.SetPositions(m.context, q[k])
             m.plant.SetVelocities(m.context, v[k])
+            m.plant.CalcForceElementsContribution(m.context, forces)   # gravity
             tau_id = m.plant.CalcInverseDynamics(m.context, a[k], forces)
             u = np.linalg.lstsq(m.B, tau_id, rcond=None)[0]
             self.prog.SetInitialGuess(d.x(k), np.concatenate([q[k], v[k]]))
