@@ -66,14 +66,18 @@ class StabilityOptions:
     #: The regression's samples (0: 3 per coordinate) and its random seed.
     samples: int = 0
     seed: int = 0
+    #: With a cached first Jacobian and no Newton step: keep it (no new estimate; the
+    #: check only, ``--check-only``).
+    keep_cached_jacobian: bool = False
 
     def validate(self) -> None:
         if self.steps_to_converge < 0 or self.steps_to_converge % 2:
             raise UserError("--steps-to-converge must be an even number >= 2 (the section is "
                             f"the start of a prosthesis stance; 0 with --start-from: no run), "
                             f"not {self.steps_to_converge}")
-        if not self.step > 0 or not self.validate_size > 0 or not self.tolerance > 0:
-            raise UserError("--step, the validation size and the tolerance must be > 0")
+        if not self.step > 0 or self.validate_size == 0 or not self.tolerance > 0:
+            raise UserError("--step and the tolerance must be > 0, the validation size not 0 "
+                            "(negative: the other side of the fixed point)")
         if self.newton_iterations < 0 or self.validate_strides < 0:
             raise UserError("--newton-iterations and --validate-strides must be >= 0")
         if not self.max_newton_step > 0:
@@ -387,7 +391,8 @@ def newton_fixed_point(P, xi0: np.ndarray, image: np.ndarray, options: Stability
                                        options.broyden)
     moved = float(np.linalg.norm((xi - xi0) / scales))
     polish_moves = []
-    if moved > options.step or (initial_jacobian is not None and not noise):
+    if moved > options.step or (initial_jacobian is not None and not noise
+                                and not options.keep_cached_jacobian):
         fit = {}
         J = estimate_jacobian(P, xi, options, image, noise, fit)
         at = "xi_star"
@@ -397,7 +402,8 @@ def newton_fixed_point(P, xi0: np.ndarray, image: np.ndarray, options: Stability
             it += done
             polish_moves.append(float(np.linalg.norm((xi - before) / scales)))
     log(f"  fixed point moved {moved:.3g} (scaled) from xi0; Jacobian at {at}; "
-        f"residual {r:.3g}; the Jacobian's step noise {noise[-1]:.3g}")
+        f"residual {r:.3g}; the Jacobian's step noise "
+        f"{noise[-1] if noise else math.nan:.3g}")
     if info is not None:
         info.update(residual_history=history, jacobian_step_noise=noise,
                     polish_moved_scaled=polish_moves, jacobian_method=options.jacobian,

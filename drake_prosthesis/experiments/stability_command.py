@@ -44,6 +44,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--samples", type=int, default=0,
                    help="the regression's samples (0: 3 per coordinate)")
     p.add_argument("--seed", type=int, default=0, help="the regression cloud's seed")
+    p.add_argument("--check-only", action="store_true",
+                   help="with --jacobian-from-start and --newton-iterations 0: the cached "
+                        "Jacobian kept, only the prediction check run")
     p.add_argument("--prior", choices=("state", "held"), default="state",
                    help="a last-stance prior: a section coordinate, or held at the run's value")
     p.add_argument("--validate-strides", type=int, default=6,
@@ -101,7 +104,10 @@ def _options(args):
                                validate_strides=args.validate_strides,
                                validate_size=args.validate_size, broyden=not args.chord,
                                polish=args.polish, max_newton_step=args.max_newton_step,
-                               jacobian=args.jacobian, samples=args.samples, seed=args.seed)
+                               jacobian=args.jacobian, samples=args.samples, seed=args.seed,
+                               keep_cached_jacobian=args.check_only)
+    if args.check_only and not (args.jacobian_from_start and args.newton_iterations == 0):
+        raise UserError("--check-only needs --jacobian-from-start and --newton-iterations 0")
     options.validate()
     if options.polish < 0:
         raise UserError("--polish must be >= 0")
