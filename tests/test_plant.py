@@ -167,3 +167,25 @@ def test_same_config_gives_identical_logs():
     config.prosthesis.hardware.seed = 8
     c = logs(simulate(config))
     assert not np.array_equal(a["diagnostics"], c["diagnostics"])
+
+
+def test_a_reused_diagram_runs_as_a_new_one():
+    """A diagram simulated again (the stability return map reuses one) gives the run
+    a new diagram gives, bit for bit: no state outside the Drake context (the QP's
+    warm start) carries over from the first run."""
+    from drake_prosthesis.sim.diagram import build_diagram
+    from drake_prosthesis.sim.simulation import _simulator
+
+    config = load_scenario("paper-sim", controller="id-clf-qp-fest-ri")
+
+    def run(built) -> np.ndarray:
+        simulator = _simulator(built, config)
+        simulator.Initialize()
+        simulator.AdvanceTo(0.12)
+        plant = built.plant
+        return plant.GetOutputPort("x").Eval(
+            plant.GetMyContextFromRoot(simulator.get_context())).copy()
+
+    reused = build_diagram(config, detail="loop")
+    run(reused)
+    assert np.array_equal(run(reused), run(build_diagram(config, detail="loop")))

@@ -287,6 +287,13 @@ class IDCLFQP:
         return QPMatrices(Q, b, self._Aeq, force - H, self._Aclf, float(clf_ub), out, J_h,
                           V, LfV, LgV, bound)
 
+    def cold_start(self) -> None:
+        """The next solve starts as the first of a run does (no warm start from a solve
+        of an earlier run): the warm start is solver memory outside the Drake context."""
+        self._last_x = None
+        if self.workspace is not None:
+            self.workspace.restart()
+
     def solve(self, q: np.ndarray, v: np.ndarray, gait: DomainGait, force: np.ndarray,
               force_per_u: np.ndarray | None = None) -> QPResult:
         """One tick: update the QP's coefficients in place with the interaction term

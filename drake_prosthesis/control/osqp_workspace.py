@@ -109,8 +109,16 @@ class OsqpWorkspace:
         self.load_program()
         P, A = sp.csc_matrix(P_mask, dtype=float), sp.csc_matrix(A_mask, dtype=float)
         P.data[:], A.data[:] = self.csc_values()
+        # What the setup saw (OSQP scales the problem from it): ``restart`` repeats it.
+        self._setup = (P, self._q.copy(), A, self._l.copy(), self._u.copy(), dict(settings))
+        self.restart()
+
+    def restart(self) -> None:
+        """A new OSQP workspace, set up as at construction: nothing of earlier solves
+        is left (a warm start, adapted ρ, iterates), as at the start of a new run."""
+        P, q, A, lower, upper, settings = self._setup
         self.solver = osqp.OSQP()
-        self.solver.setup(P, self._q, A, self._l, self._u, warm_starting=True, **settings)
+        self.solver.setup(P, q, A, lower, upper, warm_starting=True, **settings)
         # The osqp package's compiled solver: its update/solve without the Python
         # wrapper's per-call bookkeeping (derivative caches, a namespace per result).
         self._osqp = self.solver._solver

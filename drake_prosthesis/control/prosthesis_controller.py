@@ -395,6 +395,12 @@ class ProsthesisController(LeafSystem):
                                 f"prosthesis outputs are {self.joints} (use model_config: sim)")
             self.impedance = load_impedance(config.impedance_file)
         self._declare_held_state()
+        # The QP's warm start lives outside the context: a Simulator that is initialized
+        # again (a reused diagram: the stability return map) starts it cold, as a new run.
+        self.DeclareInitializationPublishEvent(self._cold_start)
+
+    def _cold_start(self, context) -> None:
+        self.qp.cold_start()
 
     def _declare_held_state(self) -> None:
         """Discrete state, one group per held output (each its state output
