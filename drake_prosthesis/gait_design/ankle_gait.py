@@ -151,26 +151,11 @@ class AnkleGaitProblem(GaitProblem):
                                [0.0, 0.0], [np.inf, np.inf], d.q(k),
                                description=f"{d.spec.name}_swing_heel_toe_{k}")
 
-    def impact_residual(self, a: _Domain, b: _Domain, z) -> np.ndarray:
-        """D (T_b q̇_b⁺ − T_a q̇_a⁻) − J_bᵀ Λ, J_b the new flat stance foot's (x, z, pitch)."""
-        nq = a.model.nq
-        qa, va, vb, lam = z[:nq], z[nq:2 * nq], z[2 * nq:3 * nq], z[3 * nq:]
-        qb = self.position_map(a, b) @ qa
-        names = self.full_names
-        q_full = a.model.to_full(names, qa)
-        Ta = a.model.full_velocity_map(names, qa)
-        Tb = b.model.full_velocity_map(names, qb)
-        if np.asarray(z).dtype == object:
-            plant, ctx = self.full_ad, self.full_ad_context
-            plant.SetPositions(ctx, q_full)
-        else:
-            plant, ctx = self.full.plant, self.full.context_at(q_full)
-        D = plant.CalcMassMatrix(ctx)
-        J = plant.CalcJacobianSpatialVelocity(
-            ctx, JacobianWrtVariable.kV, plant.GetFrameByName(b.spec.stance_sole), np.zeros(3),
-            plant.world_frame(), plant.world_frame())[[3, 5, PITCH]]
-        r = D @ (Tb @ vb - Ta @ va) - J.T @ lam
-        return r[self.rigid]
+    def _impact_jacobian(self, plant, ctx, sole) -> np.ndarray:
+        """The new flat stance foot's (x, z, pitch) rows: the impulse Λ and its moment."""
+        return plant.CalcJacobianSpatialVelocity(
+            ctx, JacobianWrtVariable.kV, sole, np.zeros(3), plant.world_frame(),
+            plant.world_frame())[[3, 5, PITCH]]
 
     def _add_impact(self, a: _Domain, b: _Domain) -> None:
         super()._add_impact(a, b)

@@ -563,11 +563,16 @@ class GaitProblem:
         else:
             plant, ctx = self.full.plant, self.full.context_at(q_full)
         D = plant.CalcMassMatrix(ctx)
-        J = plant.CalcJacobianTranslationalVelocity(
-            ctx, JacobianWrtVariable.kV, plant.GetFrameByName(b.spec.stance_sole), np.zeros(3),
-            plant.world_frame(), plant.world_frame())[[0, 2]]
+        J = self._impact_jacobian(plant, ctx, plant.GetFrameByName(b.spec.stance_sole))
         r = D @ (Tb @ vb - Ta @ va) - J.T @ lam
         return r[self.rigid]
+
+    def _impact_jacobian(self, plant, ctx, sole) -> np.ndarray:
+        """The rows of the new stance foot's Jacobian the impact's impulse Λ acts on:
+        a point foot's (x, z)."""
+        return plant.CalcJacobianTranslationalVelocity(
+            ctx, JacobianWrtVariable.kV, sole, np.zeros(3), plant.world_frame(),
+            plant.world_frame())[[0, 2]]
 
     def _add_impact(self, a: _Domain, b: _Domain) -> None:
         prog, mu = self.prog, self.options.friction_coefficient
