@@ -211,8 +211,12 @@ def _paper_hardware_ankle() -> ScenarioConfig:
     return config
 
 
-SCENARIOS = {"passive": _passive, "paper-sim": _paper_sim, "paper-hardware": _paper_hardware,
-             "paper-hardware-ankle": _paper_hardware_ankle}
+SCENARIOS = {"passive": _passive, "paper-sim": _paper_sim, "paper-hardware": _paper_hardware}
+#: Built, not yet offered: paper-hardware-ankle needs its gait, which has not been solved
+#: (docs/knee_ankle.md). It joins ``SCENARIOS`` once the gait's files are in models/gait/.
+PENDING_SCENARIOS = {"paper-hardware-ankle": _paper_hardware_ankle}
+if all((REPO_GAIT_DIR / f).exists() for f in ("knee_ankle.yaml", "knee_ankle_ankle_pd.yaml")):
+    SCENARIOS.update(PENDING_SCENARIOS)
 CONTROLLERS = {"passive": ("zero-torque",), "paper-sim": STANCE_LAWS,
                "paper-hardware": ("pd", "id-clf-qp", "id-clf-qp-fest", "id-clf-qp-fest-ri",
                                   "id-clf-qp-mo", "id-clf-qp-mo-ri", "id-clf-qp-lc",
@@ -228,9 +232,9 @@ def scenario_names() -> list[str]:
 def load_scenario(name: str, config_file: Path | str | None = None,
                   controller: str | None = None, steps: int | None = None) -> ScenarioConfig:
     """The named scenario, overridden by a YAML file and by CLI flags."""
-    if name not in SCENARIOS:
+    if name not in SCENARIOS and name not in PENDING_SCENARIOS:
         raise UserError(f"unknown scenario '{name}' (valid: {', '.join(scenario_names())})")
-    config = SCENARIOS[name]()
+    config = SCENARIOS.get(name, PENDING_SCENARIOS.get(name))()  # pending: names what is missing
     if config_file:
         text = read_config_text(config_file)
         check_moved_keys(text, str(config_file))
