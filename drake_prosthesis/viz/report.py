@@ -259,10 +259,15 @@ def _diagrams(directory: Path) -> str:
             f"controller, the Prosthesis as one block, and its inside.</p>{items}")
 
 
-def _provenance(directory: Path) -> str:
+def _provenance_records(directory: Path) -> list[tuple[Path, dict]]:
+    """Every folder's provenance.json that reads as a record, with its path."""
     records = [(p, _read_json(p)) for f in _folders(directory)
                for p in [f / "provenance.json"] if p.exists()]
-    records = [(p, r) for p, r in records if isinstance(r, dict)]
+    return [(p, r) for p, r in records if isinstance(r, dict)]
+
+
+def _provenance(directory: Path) -> str:
+    records = _provenance_records(directory)
     if not records:
         v = versions()
         return ("<p>No <code>provenance.json</code> here: the versions at report time.</p>"
@@ -282,11 +287,9 @@ def _commits(directory: Path) -> str:
     """Which commit made the results (from their provenance.json: the commit at the
     start of the command, and each resumed part's), beside the one checked out now."""
     made = set()
-    for f in _folders(directory):
-        r = _read_json(f / "provenance.json") if (f / "provenance.json").exists() else None
-        if isinstance(r, dict):
-            made.add(r.get("versions", {}).get("git_commit"))
-            made.update((r.get("part_commits") or {}).values())
+    for _, r in _provenance_records(directory):
+        made.add(r.get("versions", {}).get("git_commit"))
+        made.update((r.get("part_commits") or {}).values())
     made.discard(None)
     now = versions().get("git_commit")
     if not made:
