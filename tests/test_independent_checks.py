@@ -37,6 +37,7 @@ from drake_prosthesis.plant.subsystem import ProsthesisSubsystem
 from drake_prosthesis.sim.metrics import (
     closed_loop_clf_fraction,
     controller_metrics,
+    ground_contact_metrics,
     stance_recovery,
     tick_mean_nrmse,
 )
@@ -367,6 +368,19 @@ def test_stance_recovery_is_the_fraction_of_stance_before_the_error_falls_below_
     assert r["stances_starting_off_trajectory"] == 1
     assert r["stance_recovery_fraction_median"] == pytest.approx(below / 20)
     assert r["stance_start_error_deg_median"] == pytest.approx(np.degrees(y[6]))
+
+
+def test_ground_contact_metrics_count_the_floors_pulls_and_the_loaded_friction_ratio():
+    # t = 0 (before the first ticks: left out), a loaded sample, a pull of two
+    # samples, a loaded sample, a pull of one, and a sample near lift-off whose
+    # ratio (50) says nothing about slipping.
+    lam = np.array([[0.0, -500.0], [10.0, 100.0], [0.0, -5.0], [3.0, -7.0], [30.0, 100.0],
+                    [0.0, -1.0], [50.0, 1.0]])
+    m = ground_contact_metrics(lam, log_period_s=2e-3, weight_n=500.0)
+    assert m["ground_normal_force_min_N"] == -7.0
+    assert m["ground_pull_events"] == 2
+    assert m["ground_pull_time_s"] == pytest.approx(3 * 2e-3)
+    assert m["ground_friction_ratio_max"] == pytest.approx(0.3)
 
 
 def test_controller_metrics_of_a_synthetic_run():

@@ -99,6 +99,41 @@ def fault_metrics(diag: np.ndarray, t_ticks: np.ndarray, u_s: np.ndarray, period
             "fault_events_total": len(events)}
 
 
+#: The friction ratio |F_x| / F_z is reported over samples that carry at least
+#: this fraction of body weight (near lift-off the ratio of two small forces
+#: says nothing about slipping).
+FRICTION_LOAD_FRACTION = 0.1
+
+
+def ground_contact_metrics(lambda_g: np.ndarray, log_period_s: float, weight_n: float
+                           ) -> dict:
+    """How far a run relied on a bilateral ground (beyond the paper).
+
+    The hybrid plant holds the stance foot with a holonomic constraint (eq. 1-2):
+    its multiplier ``lambda_g`` (world x, z on the stance foot) may pull
+    (F_z < 0) or exceed any friction cone, where a real floor would let the
+    foot lift or slip. Counted over the logged samples: the least normal force,
+    the pulls (maximal runs of samples with F_z < 0) and their total time
+    (samples × log period), and the largest |F_x| / F_z over the samples that
+    carry at least ``FRICTION_LOAD_FRACTION`` of ``weight_n``. The first sample
+    is left out: the loggers publish at t = 0 before the controllers' first
+    ticks update their torques, so its force acts for no time.
+    """
+    if len(lambda_g) < 2:
+        return {}
+    fx, fz = lambda_g[1:, 0], lambda_g[1:, 1]
+    pulling = fz < 0
+    starts = np.flatnonzero(pulling & ~np.r_[False, pulling[:-1]])
+    loaded = fz >= FRICTION_LOAD_FRACTION * weight_n
+    return {
+        "ground_normal_force_min_N": float(fz.min()),
+        "ground_pull_events": int(len(starts)),
+        "ground_pull_time_s": float(pulling.sum() * log_period_s),
+        "ground_friction_ratio_max": (float(np.max(np.abs(fx[loaded]) / fz[loaded]))
+                                      if loaded.any() else None),
+    }
+
+
 def measured_rows(diag: np.ndarray) -> np.ndarray:
     """Ticks on which the controller used a measurement (no NaN reading, not missed)."""
     flags = np.stack([diagnostic(diag, name) for name in UNMEASURED_FLAGS])

@@ -22,7 +22,11 @@ from drake_prosthesis.sim.diagram import (
     BuiltDiagram,
     build_diagram,
 )
-from drake_prosthesis.sim.metrics import controller_metrics, swing_summary
+from drake_prosthesis.sim.metrics import (
+    controller_metrics,
+    ground_contact_metrics,
+    swing_summary,
+)
 from drake_prosthesis.sim.scenarios import InitialPose, ScenarioConfig
 from drake_prosthesis.viz.replay import replay_html
 
@@ -207,6 +211,13 @@ def _socket_summary(config: ScenarioConfig, plant: HumanProsthesisPlant,
                                       round(math.degrees(peak[2]), 2)]}
 
 
+def _weight(plant: HumanProsthesisPlant) -> float:
+    """The walker's weight, N (the model's total mass times its plant's |g|)."""
+    mbp = plant.model.plant
+    return (mbp.CalcTotalMass(plant.model.context)
+            * float(np.linalg.norm(mbp.gravity_field().gravity_vector())))
+
+
 def summarize(config: ScenarioConfig, plant: HumanProsthesisPlant, plant_context,
               logs: dict[str, np.ndarray], wall: float, reason: str, interrupted: bool) -> dict:
     h = plant.hybrid(plant_context)
@@ -232,5 +243,7 @@ def summarize(config: ScenarioConfig, plant: HumanProsthesisPlant, plant_context
             "constraint_velocity_residual_max":
                 float(residual[:, 1].max()) if len(residual) else 0.0,
             "log_samples": int(len(logs["t"])),
+            **ground_contact_metrics(logs["lambda_g"], config.log_period_s,
+                                     _weight(plant)),
         },
     }
