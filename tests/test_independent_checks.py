@@ -381,6 +381,7 @@ def test_ground_contact_metrics_count_the_floors_pulls_and_the_loaded_friction_r
     assert m["ground_pull_events"] == 2
     assert m["ground_pull_time_s"] == pytest.approx(3 * 2e-3)
     assert m["ground_friction_ratio_max"] == pytest.approx(0.3)
+    assert m["ground_friction_ratio_p95"] == pytest.approx(0.1 + 0.95 * 0.2)
 
 
 def test_controller_metrics_of_a_synthetic_run():

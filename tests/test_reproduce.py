@@ -122,8 +122,11 @@ def test_rerun_after_an_interruption_redoes_only_the_unfinished_parts(quick, mon
     # A commit made between the two invocations: only the parts redone are its.
     import drake_prosthesis.experiments.reproduce as reproduce_module
 
-    new_commit = "f" * 40
-    monkeypatch.setattr(reproduce_module, "versions", lambda: {"git_commit": new_commit})
+    # The commit moves on while the parts run: the invocation's first look is
+    # "f…", every later one "e…"; the parts are the invocation's start's.
+    new_commit, later = "f" * 40, iter(["f" * 40])
+    monkeypatch.setattr(reproduce_module, "versions",
+                        lambda: {"git_commit": next(later, "e" * 40)})
     # An interrupted run part (its log gone) and a part whose file was cut short.
     (out / "paper-hardware" / "pd.npz").unlink()
     svg = out / "diagram" / "paper-sim.svg"

@@ -114,8 +114,9 @@ def ground_contact_metrics(lambda_g: np.ndarray, log_period_s: float, weight_n: 
     (F_z < 0) or exceed any friction cone, where a real floor would let the
     foot lift or slip. Counted over the logged samples: the least normal force,
     the pulls (maximal runs of samples with F_z < 0) and their total time
-    (samples × log period), and the largest |F_x| / F_z over the samples that
-    carry at least ``FRICTION_LOAD_FRACTION`` of ``weight_n``. The first sample
+    (samples × log period), and the largest |F_x| / F_z and its 95th percentile
+    over the samples that carry at least ``FRICTION_LOAD_FRACTION`` of
+    ``weight_n``. The first sample
     is left out: the loggers publish at t = 0 before the controllers' first
     ticks update their torques, so its force acts for no time.
     """
@@ -125,12 +126,13 @@ def ground_contact_metrics(lambda_g: np.ndarray, log_period_s: float, weight_n: 
     pulling = fz < 0
     starts = np.flatnonzero(pulling & ~np.r_[False, pulling[:-1]])
     loaded = fz >= FRICTION_LOAD_FRACTION * weight_n
+    ratio = np.abs(fx[loaded]) / fz[loaded]
     return {
         "ground_normal_force_min_N": float(fz.min()),
         "ground_pull_events": int(len(starts)),
         "ground_pull_time_s": float(pulling.sum() * log_period_s),
-        "ground_friction_ratio_max": (float(np.max(np.abs(fx[loaded]) / fz[loaded]))
-                                      if loaded.any() else None),
+        "ground_friction_ratio_max": float(ratio.max()) if len(ratio) else None,
+        "ground_friction_ratio_p95": float(np.percentile(ratio, 95)) if len(ratio) else None,
     }
 
 
