@@ -8,9 +8,11 @@ number of steps: a + b·steps, R²); issue 15's ``plant`` (the plant's derivativ
 Drake's stance-pinned path against the eq. 1-3 KKT reference, paired), ``highrate``
 (a 20-step id-clf-qp-fest run at 20 kHz) and ``compare`` (compare's runs on 1 and
 2 workers), ``floor`` (the real-time factor the architecture allows at all:
-benchmarks/floor.py). Every row is median / min / max over the repeats of
-this run; ratios are taken within this run. ``--quick`` is a smoke test: fewer repeats
-and shorter runs (its numbers are not the targets' conditions).
+benchmarks/floor.py), issue 19's ``reproduce`` (``drake-prosthesis reproduce --quick
+--workers 2`` as a child process, wall and its CPU). Every row is median / min / max
+over the repeats of this run; ratios are taken within this run. ``--quick`` is a smoke
+test: fewer repeats and shorter runs (its numbers are not the targets' conditions; the
+``reproduce`` row is the same run either way).
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import sys
 import time
 
 BENCHMARKS = ("tick", "sim", "gait", "memory", "scaling", "plant", "highrate", "compare",
-              "floor")
+              "floor", "reproduce")
 
 #: Issue 7's targets.
 TICK_TARGET_US = 150.0
@@ -36,6 +38,8 @@ RTF_CPU_TARGET = 3.0
 HIGH_RATE_HZ = 20_000.0
 HIGH_RATE_TARGET_S = 90.0
 COMPARE_SPEEDUP_TARGET = 1.7
+#: Issue 19's target: ``reproduce --quick`` finishes in under 3 minutes.
+REPRODUCE_QUICK_TARGET_S = 180.0
 
 
 class Table:
@@ -273,9 +277,32 @@ def bench_floor(table: Table, quick: bool) -> None:
               high_bound_s <= HIGH_RATE_TARGET_S, fmt="{:.0f}")
 
 
+def bench_reproduce(table: Table, quick: bool) -> None:
+    """Issue 19: the whole ``reproduce --quick`` in a child process (a fresh folder), its
+    wall time against the target and its user + system CPU (``os.wait4``)."""
+    import os
+    import subprocess
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as out:
+        t0 = time.perf_counter()
+        child = subprocess.Popen([sys.executable, "-m", "drake_prosthesis", "reproduce",
+                                  "--quick", "--workers", "2", "--out", out, "--no-progress"],
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        _, status, usage = os.wait4(child.pid, 0)
+        wall = time.perf_counter() - t0
+    code = os.waitstatus_to_exitcode(status)
+    log(f"reproduce --quick: exit {code} in {wall:.1f} s wall")
+    table.add("reproduce --quick --workers 2, wall", "s", [wall],
+              f"≤ {REPRODUCE_QUICK_TARGET_S:g}",
+              wall <= REPRODUCE_QUICK_TARGET_S and code in (0, 1))
+    table.add("reproduce --quick, CPU (user + system, of it and the children it waited for)", "s",
+              [usage.ru_utime + usage.ru_stime])
+
+
 RUNNERS = {"tick": bench_tick, "sim": bench_sim, "gait": bench_gait, "memory": bench_memory,
            "scaling": bench_scaling, "plant": bench_plant, "highrate": bench_highrate,
-           "compare": bench_compare, "floor": bench_floor}
+           "compare": bench_compare, "floor": bench_floor, "reproduce": bench_reproduce}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -12,7 +12,6 @@ from __future__ import annotations
 import io
 import json
 import re
-import time
 from pathlib import Path
 
 import numpy as np
@@ -34,18 +33,12 @@ needs_chromium = pytest.mark.skipif(
     find_chromium() is None and not in_ci(),
     reason="no Chromium: install Debian's `chromium` (apt-get install chromium)")
 
-#: ``reproduce --quick`` must finish in this time (the issue's "under 3 minutes").
-QUICK_LIMIT_S = 180.0
-
-
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory):
     out = tmp_path_factory.mktemp("reproduce")
-    t0 = time.perf_counter()
     code = main(["reproduce", "--quick", "--workers", "2", "--out", str(out), "--no-progress"])
-    wall = time.perf_counter() - t0
     assert code in (0, 1)  # 1: claims failed, as they must on one-step runs
-    return out, wall
+    return out
 
 
 def _invocations(out: Path) -> list[list[str]]:
@@ -65,9 +58,10 @@ def _parts(lines: list[str], verb: str) -> set[str]:
             if x.startswith(verb + " ")}
 
 
-def test_quick_reproduce_writes_every_part_in_under_3_minutes(quick):
-    out, wall = quick
-    assert wall < QUICK_LIMIT_S, f"reproduce --quick took {wall:.0f} s"
+def test_quick_reproduce_writes_every_part(quick):
+    # Its time (the "under 3 minutes") is measured by
+    # `python -m benchmarks --only reproduce`, not asserted here.
+    out = quick
     (first,) = _invocations(out)
     assert not _parts(first, "kept")
     ran = _parts(first, "ran")
@@ -95,7 +89,7 @@ def test_quick_reproduce_writes_every_part_in_under_3_minutes(quick):
 
 
 def test_the_claims_table_is_every_compare_claim_with_the_paper_words(quick):
-    out, _ = quick
+    out = quick
     rows = json.loads((out / "claims.json").read_text())["claims"]
     expected = []
     for scenario in SCENARIOS:
@@ -117,7 +111,7 @@ def test_claim_ids_follow_the_papers_sections():
 
 
 def test_rerun_after_an_interruption_redoes_only_the_unfinished_parts(quick, monkeypatch):
-    out, _ = quick
+    out = quick
     first_commit = json.loads((out / "provenance.json").read_text())["versions"]["git_commit"]
     # A commit made between the two invocations: only the parts redone are its.
     import drake_prosthesis.experiments.reproduce as reproduce_module
@@ -219,7 +213,7 @@ def _not_blank(img: np.ndarray) -> bool:
 
 @needs_chromium
 def test_report_page_loads_every_image_and_replay_without_errors(quick, tmp_path):
-    out, _ = quick
+    out = quick
     shown = _check_page(out / "index.html", tmp_path)
     assert shown["errors"] == [], shown["errors"]
     assert shown["images"] and all(ok for _, ok in shown["images"]), shown["images"]
