@@ -294,6 +294,19 @@ class IDCLFQP:
         if self.workspace is not None:
             self.workspace.restart()
 
+    def solver_memory(self) -> tuple:
+        """The solver memory outside the Drake context (the last solution the next
+        solve is warm-started from), for ``set_solver_memory``: a restart that
+        reproduces a run from the middle (``experiments.real_loop``)."""
+        ws = None if self.workspace is None else self.workspace.memory()
+        return (None if self._last_x is None else self._last_x.copy(), ws)
+
+    def set_solver_memory(self, memory: tuple) -> None:
+        last_x, ws = memory
+        self._last_x = None if last_x is None else last_x.copy()
+        if ws is not None and self.workspace is not None:
+            self.workspace.set_memory(ws)
+
     def solve(self, q: np.ndarray, v: np.ndarray, gait: DomainGait, force: np.ndarray,
               force_per_u: np.ndarray | None = None) -> QPResult:
         """One tick: update the QP's coefficients in place with the interaction term

@@ -195,6 +195,21 @@ class OsqpWorkspace:
         self._cold = status != SOLVED     # OSQP reports "solved" only for a finite x
         return Solution(status, x, float(info.run_time), time.perf_counter() - t0)
 
+    def memory(self) -> tuple:
+        """What the next warm-started solve starts from (outside any Drake context):
+        the last solution's x, y, whether it solved and the ADMM ρ it adapted to
+        (``set_memory`` restores it)."""
+        sol = self._osqp.solution
+        return (np.array(sol.x), np.array(sol.y), self._cold,
+                float(self._osqp.get_settings().rho))
+
+    def set_memory(self, memory: tuple) -> None:
+        """The next solve warm-started from ``memory`` (a ``memory()`` of this workspace)."""
+        x, y, cold, rho = memory
+        self._osqp.update_rho(rho)
+        self._osqp.warm_start(x, y)
+        self._cold = cold
+
     def reset(self) -> None:
         """The next solve starts from zero (as a new workspace would)."""
         self._cold = True

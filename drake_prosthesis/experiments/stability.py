@@ -36,7 +36,7 @@ from drake_prosthesis.sim.scenarios import ScenarioConfig
 from drake_prosthesis.sim.simulation import gait_initial_state
 
 #: ``StabilityOptions.jacobian``: how ∂P/∂ξ is estimated.
-JACOBIANS = ("central", "forward", "regression")
+JACOBIANS = ("central", "forward", "regression", "real-loop")
 
 
 @dc.dataclass
@@ -69,6 +69,8 @@ class StabilityOptions:
     #: With a cached first Jacobian and no Newton step: keep it (no new estimate; the
     #: check only, ``--check-only``).
     keep_cached_jacobian: bool = False
+    #: ``jacobian="real-loop"``: strides each start is followed (``experiments.real_loop``).
+    real_loop_strides: int = 4
 
     def validate(self) -> None:
         if self.steps_to_converge < 0 or self.steps_to_converge % 2:
@@ -85,6 +87,8 @@ class StabilityOptions:
         if self.jacobian not in JACOBIANS:
             raise UserError(f"--jacobian must be one of {', '.join(JACOBIANS)}, "
                             f"not '{self.jacobian}'")
+        if self.real_loop_strides < 1:
+            raise UserError(f"--real-loop-strides must be >= 1, not {self.real_loop_strides}")
         if self.samples < 0:
             raise UserError(f"--samples must be >= 0 (0: 3 per coordinate), not {self.samples}")
 

@@ -37,10 +37,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "the certificate's is estimated again where Newton ends)")
     p.add_argument("--max-newton-step", type=float, default=float("inf"),
                    help="Newton's trust radius (scaled): longer steps are shortened to it")
-    p.add_argument("--jacobian", choices=("central", "forward", "regression"),
+    p.add_argument("--jacobian", choices=("central", "forward", "regression", "real-loop"),
                    default="central",
                    help="central (or forward) differences at step, or a least-squares fit "
-                        "over a cloud of --samples points at radius --step")
+                        "over a cloud of --samples points at radius --step; real-loop: the "
+                        "fit over real-loop strides (tick phase and held state carried, "
+                        "--samples starts at radius --step, --real-loop-strides each)")
+    p.add_argument("--real-loop-strides", type=int, default=4,
+                   help="with --jacobian real-loop: strides each start is followed")
     p.add_argument("--samples", type=int, default=0,
                    help="the regression's samples (0: 3 per coordinate)")
     p.add_argument("--seed", type=int, default=0, help="the regression cloud's seed")
@@ -105,7 +109,8 @@ def _options(args):
                                validate_size=args.validate_size, broyden=not args.chord,
                                polish=args.polish, max_newton_step=args.max_newton_step,
                                jacobian=args.jacobian, samples=args.samples, seed=args.seed,
-                               keep_cached_jacobian=args.check_only)
+                               keep_cached_jacobian=args.check_only,
+                               real_loop_strides=args.real_loop_strides)
     if args.check_only and not (args.jacobian_from_start and args.newton_iterations == 0):
         raise UserError("--check-only needs --jacobian-from-start and --newton-iterations 0")
     options.validate()
@@ -178,6 +183,8 @@ def run(args) -> int:
     if args.prior == "held" and config.prosthesis.reflected_inertia.prior == "last-stance":
         name += "_prior-held"
     print(f"stability of {name}: stride map on the start of ps, step {args.step:g}")
+    if args.jacobian == "real-loop":
+        return _run_real_loop(args, config, options, name, start_from)
     try:
         cert = certify(config, options, start_from=start_from,
                        initial_jacobian=initial_jacobian)
@@ -192,6 +199,35 @@ def run(args) -> int:
     write_json(args.out / f"{name}.json", result)
     plot_eigenvalues([result], args.out / f"{name}.png")
     print(format_table([result]), end="")
+    print(f"wrote {args.out / name}.json, .png")
+    return 0
+
+
+def _run_real_loop(args, config, options, name, start_from) -> int:
+    """``--jacobian real-loop`` (``experiments.real_loop.certify_real_loop``)."""
+    from drake_prosthesis.experiments.real_loop import certify_real_loop
+    from drake_prosthesis.experiments.return_map import WalkerFell
+
+    if start_from is not None or args.newton_iterations not in (0, 4):
+        raise UserError("--jacobian real-loop takes no --start-from and makes no Newton "
+                        "iterations (the fixed point is the fit's)")
+    try:
+        cert = certify_real_loop(config, options)
+    except WalkerFell as e:
+        print(f"no certificate for {name}: {e}", file=sys.stderr)
+        return 1
+    result = {"case": name, "scenario": config.name, "controller": config.controller,
+              "subject": ([args.subject_height, args.subject_mass]
+                          if args.subject_height is not None else None),
+              "options": vars(options), "command": " ".join(["drake-prosthesis", *sys.argv[1:]]),
+              **cert}
+    write_json(args.out / f"{name}.json", result)
+    plot_eigenvalues([result], args.out / f"{name}.png")
+    print(format_table([result]), end="")
+    lo, mid, hi = cert["real_loop"]["bootstrap_5_50_95"]
+    print(f"|lambda_max| {cert['lambda_max']:.3f}, bootstrap 5/50/95 % {lo:.3f} / {mid:.3f} / "
+          f"{hi:.3f}: {'certified' if hi < 1 else 'not certified'} (95 % bound "
+          f"{'<' if hi < 1 else '>='} 1)")
     print(f"wrote {args.out / name}.json, .png")
     return 0
 
