@@ -129,14 +129,17 @@ def _next(P, c0, s0, **kw):
 
 def test_carried_restart_reproduces_the_real_loop_where_the_plain_restart_does_not(
         hardware_run):
-    """From the run's 4th crossing: the carried restart (tick phase, held state, QP warm
-    start; the run's own (q, q̇)) reaches the run's next crossing within 0.02 (scaled)
-    and 0.1 ms; ``ReturnMap``'s restart (every first tick at the strike, all fresh)
-    misses it by more than 0.3; the carried restart with the tick phase moved by a
-    half tick (2.5 ms) misses it by more than 5 times the carried restart's error."""
+    """From the run's 4th crossing (its tick phase 4 ms, the strike on the 1 kHz grid):
+    the carried restart (tick phase, held state, QP warm start; the run's own (q, q̇))
+    gives the same crossing twice and the run's next crossing within 0.02 (scaled) and
+    0.1 ms; ``ReturnMap``'s restart (every first tick at the strike, all fresh) misses it
+    by more than 0.3; the carried restart with the tick phase moved by a half tick
+    (2.5 ms) misses it by more than 5 times the carried restart's error."""
     P, c0, s0, c1 = hardware_run
     scales = P.coords.scales()
     carried = _next(P, c0, s0, exact_state=(c0.q, c0.v))
+    again = _next(P, c0, s0, exact_state=(c0.q, c0.v))
+    assert np.array_equal(carried.xi, again.xi) and carried.t == again.t
     err = np.linalg.norm((carried.xi - c1.xi) / scales)
     assert err < 0.02, err
     assert abs(carried.t - c1.t) < 1e-4
@@ -147,3 +150,4 @@ def test_carried_restart_reproduces_the_real_loop_where_the_plain_restart_does_n
     shifted = _next(P, c0, s0, exact_state=(c0.q, c0.v), phase_shift=2.5e-3)
     shifted_err = np.linalg.norm((shifted.xi - c1.xi) / scales)
     assert shifted_err > 5 * err, (shifted_err, err)
+    print(f"carried {err:.3g}, plain {plain_err:.3g}, phase moved {shifted_err:.3g}")

@@ -204,8 +204,11 @@ class OsqpWorkspace:
                 float(self._osqp.get_settings().rho))
 
     def set_memory(self, memory: tuple) -> None:
-        """The next solve warm-started from ``memory`` (a ``memory()`` of this workspace)."""
+        """The next solve warm-started from ``memory`` (a ``memory()`` of this workspace),
+        in a workspace set up anew: OSQP keeps more than x, y and ρ between solves, and a
+        restored memory on a used workspace does not give the same solve twice."""
         x, y, cold, rho = memory
+        self.restart()   # a fresh workspace (nothing of the solves since), then the memory
         self._osqp.update_rho(rho)
         self._osqp.warm_start(x, y)
         self._cold = cold

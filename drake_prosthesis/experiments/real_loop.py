@@ -27,11 +27,19 @@ all of that, taken at a real-loop crossing:
 
 ``restart`` sets the plant to ξ (lifted on Σ, translated) with a carried state and
 no initialization events (they would re-sample the human's 1 kHz hold and cold-start
-the QP at the crossing, which the run does not): from a crossing's own ξ and carried
-state the next crossing is the run's (``tests/test_real_loop.py``). With
-``phase_shift`` the restart's time is moved by that much (every clock's tick phase
-against the strike shifted, the stored times with it not): that is what dropping the
-phase does, and the test measures that it matters.
+the QP at the crossing, which the run does not), the context's time 1 ns before t_c:
+a tick due at the strike itself is pending in the run's Simulator (timed events are
+handled at the start of the next step, after the impact ended the last), and on
+paper-hardware most strikes fall exactly on the 1 kHz grid. From a crossing's own
+(q, q̇) and carried state the next crossing is the run's within the real loop's own
+roughness (paper-sim 1e-7, paper-hardware 0.004-0.07 scaled: there a QP difference at
+OSQP's tolerance moves a strike by a tick; ``tests/test_real_loop.py``, and
+``docs/stability.md`` for the table). With ``phase_shift`` the restart's time is moved
+by that much (the clocks' phase against the strike shifted): the test measures that it
+matters. ``keep="controller"`` carries only the plant's hybrid state, the tick phase
+and the prosthesis controller's held state (every other system fresh, as a run starts
+it): a perturbed start's sensor and drive memories would otherwise be histories of
+positions it does not have.
 
 ``real_loop_jacobian`` regresses ξ_{k+1} on ξ_k over real-loop strides: many starts
 around the fixed point (ξ* + r u, the carried state of a converged crossing), each
@@ -89,8 +97,49 @@ def carried_state(P: ReturnMap, crossing: Crossing) -> CarriedState:
                         None if qp is None else qp.solver_memory(), crossing.xi.copy())
 
 
+#: The restart's time before the crossing's: a tick due at the strike itself is pending
+#: in the run's Simulator (timed events are handled at the start of the next step,
+#: after the impact ended the last one), not in its context; a context at t_c would
+#: skip it (Drake's next periodic time is strictly later), one at t_c − ε fires it.
+PENDING_EPSILON_S = 1e-9
+
+
+#: ``restart(keep=...)``: "all" the carried state, or "controller": the plant's hybrid
+#: state, the tick phase and the prosthesis controller's held state (its torque, tick
+#: memory, prior), every other system fresh as a run starts it — the sensors', drive's,
+#: observer's and human's memories are histories of measured positions, which a
+#: perturbed ξ would contradict (a drive velocity of δq / 1 ms at its first tick).
+KEEP = ("all", "controller")
+CONTROLLER_KEEPS = ("plant", "prosthesis_controller")
+
+
+def _leaves(system) -> list:
+    from pydrake.systems.framework import LeafSystem
+
+    out = []
+    for s in system.GetSystems():
+        out.extend([s] if isinstance(s, LeafSystem) else _leaves(s))
+    return out
+
+
+def _freshen(P: ReturnMap, context, keep_names: tuple[str, ...]) -> None:
+    """Every leaf system's state but those named ``keep_names`` set to its default."""
+    default = getattr(P, "_default_context", None)
+    if default is None:
+        default = P._default_context = P.built.diagram.CreateDefaultContext()
+    for s in _leaves(P.built.diagram):
+        if s.get_name() in keep_names:
+            continue
+        a, b = s.GetMyMutableContextFromRoot(context), s.GetMyContextFromRoot(default)
+        for i in range(b.num_discrete_state_groups()):
+            a.SetDiscreteState(i, b.get_discrete_state(i).get_value())
+        for i in range(b.num_abstract_states()):
+            a.get_mutable_abstract_state(i).SetFrom(b.get_abstract_state(i))
+
+
 def restart(P: ReturnMap, xi: np.ndarray, carried: CarriedState,
-            phase_shift: float = 0.0, exact_state: tuple | None = None) -> None:
+            phase_shift: float = 0.0, exact_state: tuple | None = None,
+            epsilon: float = PENDING_EPSILON_S, keep: str = "all") -> None:
     """The map's simulator at ξ on Σ with the carried state (module doc); the next
     ``advance_strides`` runs the real loop on from there. ``exact_state``: (q, q̇)
     instead of ξ lifted (a diagnostic: the lift's own error)."""
@@ -101,8 +150,12 @@ def restart(P: ReturnMap, xi: np.ndarray, carried: CarriedState,
         m = P.plant.model
         q[m.q_index("base_x")] += carried.sole[0]
         q[m.q_index("base_z")] += carried.sole[1]
+    if keep not in KEEP:
+        raise UserError(f"restart keep must be one of {', '.join(KEEP)}, not '{keep}'")
     context = carried.context.Clone()
-    context.SetTime(carried.t + phase_shift)
+    if keep == "controller":
+        _freshen(P, context, CONTROLLER_KEEPS)
+    context.SetTime(carried.t + phase_shift - epsilon)
     plant_context = P.plant.GetMyMutableContextFromRoot(context)
     if int(P.plant.hybrid(plant_context).domain) != PS:
         raise ValueError("restart: the carried state is not on Σ (domain ps)")
@@ -121,11 +174,12 @@ def restart(P: ReturnMap, xi: np.ndarray, carried: CarriedState,
 
 
 def walk_carried(P: ReturnMap, xi: np.ndarray, carried: CarriedState, strides: int,
-                 keep_carried: bool = False
+                 keep_carried: bool = False, keep: str = "all"
                  ) -> tuple[list[Crossing], list[CarriedState], str | None]:
-    """The real loop from ξ with a carried state, ``strides`` strides: its crossings,
-    their carried states (with ``keep_carried``) and why it stopped early (None)."""
-    restart(P, xi, carried)
+    """The real loop from ξ with a carried state (``restart``'s ``keep``), ``strides``
+    strides: its crossings, their carried states (with ``keep_carried``) and why it
+    stopped early (None)."""
+    restart(P, xi, carried, keep=keep)
     crossings, states = [], []
     for _ in range(strides):
         try:
@@ -180,7 +234,10 @@ def restart_error(P: ReturnMap, strides: int, warmup_strides: int, log=print) ->
                        plain_exact_dt_ms=1e3 * (c.t - (c1.t - c0.t)))
         except WalkerFell as e:
             row["plain_exact_fell"] = str(e)
-        for name, kw in (("carried", {}), ("carried_exact", {"exact_state": (c0.q, c0.v)})):
+        for name, kw in (("carried", {}), ("carried_exact", {"exact_state": (c0.q, c0.v)}),
+                         ("controller", {"keep": "controller"}),
+                         ("controller_exact", {"keep": "controller",
+                                               "exact_state": (c0.q, c0.v)})):
             restart(P, c0.xi, s0, **kw)
             try:
                 c = P.advance_strides(1)[0]
@@ -198,7 +255,9 @@ def restart_error(P: ReturnMap, strides: int, warmup_strides: int, log=print) ->
             f"{row.get('carried_norm', math.nan):.3g} (max "
             f"{row.get('carried_max', math.nan):.3g}, dt {row.get('carried_dt_ms', math.nan):.3g}"
             f" ms); carried, exact state {row.get('carried_exact_norm', math.nan):.3g}; plain, "
-            f"exact state {row.get('plain_exact_norm', math.nan):.3g}")
+            f"exact state {row.get('plain_exact_norm', math.nan):.3g}; controller's only "
+            f"{row.get('controller_norm', math.nan):.3g} (exact state "
+            f"{row.get('controller_exact_norm', math.nan):.3g})")
         rows.append(row)
     return {"strides": rows, "warmup_strides": warmup_strides,
             "run_xi": [c.xi.tolist() for c in run], "cpu_s": time.process_time() - cpu0}
@@ -295,10 +354,10 @@ def real_loop_jacobian(walk, xi_star: np.ndarray, scales: np.ndarray, radius: fl
             "starts_fell": fell, "runs": runs, "cpu_s": time.process_time() - cpu0}
 
 
-def carried_walk(P: ReturnMap, carried: CarriedState):
+def carried_walk(P: ReturnMap, carried: CarriedState, keep: str = "controller"):
     """``real_loop_jacobian``'s walk on the closed loop: ``walk_carried`` from x0."""
     def walk(x0, strides):
-        crossings, _, why = walk_carried(P, x0, carried, strides)
+        crossings, _, why = walk_carried(P, x0, carried, strides, keep=keep)
         return [c.xi for c in crossings], why
     return walk
 
@@ -325,7 +384,7 @@ def validate_carried(P: ReturnMap, reference: np.ndarray, carried: CarriedState,
     w = np.linalg.inv(eigenvectors)[k]
     runs = {}
     for name, x0 in (("base", reference), ("perturbed", reference + size * direction)):
-        crossings, _, fell = walk_carried(P, x0, carried, strides)
+        crossings, _, fell = walk_carried(P, x0, carried, strides, keep="controller")
         runs[name] = ([np.asarray(x0, float)] + [c.xi for c in crossings], fell)
     (base, base_fell), (pert, pert_fell) = runs["base"], runs["perturbed"]
     common = min(len(base), len(pert))

@@ -45,6 +45,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "--samples starts at radius --step, --real-loop-strides each)")
     p.add_argument("--real-loop-strides", type=int, default=4,
                    help="with --jacobian real-loop: strides each start is followed")
+    p.add_argument("--restart-check", type=int, default=0, metavar="N",
+                   help="only measure the restart's error: from the run's crossings after "
+                        "--steps-to-converge steps, N strides, the map's restart and the "
+                        "real-loop restart (carried state) against the run's next crossing")
     p.add_argument("--samples", type=int, default=0,
                    help="the regression's samples (0: 3 per coordinate)")
     p.add_argument("--seed", type=int, default=0, help="the regression cloud's seed")
@@ -183,6 +187,8 @@ def run(args) -> int:
     if args.prior == "held" and config.prosthesis.reflected_inertia.prior == "last-stance":
         name += "_prior-held"
     print(f"stability of {name}: stride map on the start of ps, step {args.step:g}")
+    if args.restart_check:
+        return _run_restart_check(args, config, name)
     if args.jacobian == "real-loop":
         return _run_real_loop(args, config, options, name, start_from)
     try:
@@ -200,6 +206,25 @@ def run(args) -> int:
     plot_eigenvalues([result], args.out / f"{name}.png")
     print(format_table([result]), end="")
     print(f"wrote {args.out / name}.json, .png")
+    return 0
+
+
+def _run_restart_check(args, config, name) -> int:
+    """``--restart-check N`` (``experiments.real_loop.restart_error``)."""
+    from drake_prosthesis.experiments.real_loop import check_restart_args, restart_error
+    from drake_prosthesis.experiments.return_map import ReturnMap, WalkerFell
+
+    check_restart_args(args.restart_check, args.steps_to_converge // 2)
+    P = ReturnMap(config, args.prior)
+    try:
+        result = restart_error(P, args.restart_check, args.steps_to_converge // 2)
+    except WalkerFell as e:
+        print(f"no restart check for {name}: {e}", file=sys.stderr)
+        return 1
+    result.update(case=name, command=" ".join(["drake-prosthesis", *sys.argv[1:]]))
+    path = args.out / "restart_check" / f"{name}.json"
+    write_json(path, result)
+    print(f"wrote {path}")
     return 0
 
 
