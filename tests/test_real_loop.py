@@ -6,8 +6,8 @@ strides recovers the eigenvalues, its bootstrap covers them, and its affine
 fixed point is the real loop's (the mean over the phase), not the restarted
 map's; and on the closed loop (paper-hardware, id-clf-qp-mo-ri) a restart from a
 real-loop crossing with its carried state gives the run's next crossing, while
-``ReturnMap``'s restart, and the carried restart with its tick phase moved,
-do not.
+``ReturnMap``'s restart, and the carried restart with its tick phase moved, miss
+the stance prior the stride captures and the stride's time.
 """
 
 import numpy as np
@@ -87,20 +87,26 @@ def test_real_loop_regression_recovers_the_eigenvalues_through_the_hidden_phase(
 
 
 def test_real_loop_fit_bootstrap_resamples_whole_runs():
-    """A run's pairs are resampled together: with every run's pairs identical copies of
-    one run (no new information), the bootstrap's spread is nil."""
+    """A run's pairs are resampled together: with six runs that are copies of one run
+    (no new information between runs) every bootstrap sample is the same data and the
+    bootstrap has no spread; the same rows as six different runs have one."""
     from drake_prosthesis.experiments.real_loop import fit_affine
 
     M = PhasedMap()
-    centre = M.fixed_point(0.0)
     rng = np.random.default_rng(0)
-    X = rng.normal(size=(30, 4)) * 0.1
-    Y = X @ (np.diag(1 / M.scales) @ M.A @ np.diag(M.scales)).T + 0.01 * rng.normal(size=(30, 4))
-    groups = np.repeat(np.arange(6), 5)
-    fit = fit_affine(X, Y, groups, M.scales, rng)
-    assert fit["pairs"] == 30 and fit["groups"] == 6
-    assert np.abs(fit["J"] - M.A).max() / np.abs(M.A).max() < 0.2
-    assert centre.shape == (4,)
+    Js = np.diag(1 / M.scales) @ M.A @ np.diag(M.scales)
+    X0 = rng.normal(size=(8, 4)) * 0.1
+    Y0 = X0 @ Js.T + 0.01 * rng.normal(size=(8, 4))
+    X, Y = np.tile(X0, (6, 1)), np.tile(Y0, (6, 1))
+    copies = fit_affine(X, Y, np.repeat(np.arange(6), 8), M.scales, np.random.default_rng(1))
+    assert copies["pairs"] == 48 and copies["groups"] == 6
+    assert np.ptp(copies["bootstrap"]) < 1e-9
+    once = fit_affine(X0, Y0, np.zeros(8, int), M.scales, np.random.default_rng(1))
+    assert np.allclose(copies["J"], once["J"], atol=1e-10)   # copies add no information
+    X1 = rng.normal(size=(48, 4)) * 0.1
+    Y1 = X1 @ Js.T + 0.01 * rng.normal(size=(48, 4))
+    distinct = fit_affine(X1, Y1, np.repeat(np.arange(6), 8), M.scales, np.random.default_rng(1))
+    assert np.ptp(distinct["bootstrap"]) > 1e-3
 
 
 @pytest.fixture(scope="module")
@@ -127,27 +133,40 @@ def _next(P, c0, s0, **kw):
     return P.advance_strides(1)[0]
 
 
+def _split_error(P, xi, target):
+    """(the plant coordinates' scaled error, the stance prior's) of a crossing."""
+    plant, prior = P.coords.split((xi - target) / P.coords.scales())
+    return float(np.linalg.norm(plant)), float(np.linalg.norm(prior))
+
+
 def test_carried_restart_reproduces_the_real_loop_where_the_plain_restart_does_not(
         hardware_run):
     """From the run's 4th crossing (its tick phase 4 ms, the strike on the 1 kHz grid):
     the carried restart (tick phase, held state, QP warm start; the run's own (q, q̇))
-    gives the same crossing twice and the run's next crossing within 0.02 (scaled) and
-    0.1 ms; ``ReturnMap``'s restart (every first tick at the strike, all fresh) misses it
-    by more than 0.3; the carried restart with the tick phase moved by a half tick
-    (2.5 ms) misses it by more than 5 times the carried restart's error."""
+    gives the same crossing twice, and the run's next crossing within 0.02 (scaled) in
+    the plant's coordinates, within 1 N in the stance prior the stride captures and
+    within 0.1 ms. ``ReturnMap``'s restart (every first tick at the strike, all fresh),
+    and the carried restart with its tick phase moved by a half tick (2.5 ms), miss the
+    captured prior by more than 300 N (0.3 scaled) and the stride time by more than
+    0.5 ms; the moved phase misses the plant's coordinates by more than 5 times the
+    carried restart (in the plant's coordinates the plain restart is within the real
+    loop's own roughness, 0.003-0.04: ``docs/stability.md``)."""
     P, c0, s0, c1 = hardware_run
-    scales = P.coords.scales()
+    assert P.coords.n_prior == 4   # -mo-ri carries the last-stance prior
     carried = _next(P, c0, s0, exact_state=(c0.q, c0.v))
     again = _next(P, c0, s0, exact_state=(c0.q, c0.v))
     assert np.array_equal(carried.xi, again.xi) and carried.t == again.t
-    err = np.linalg.norm((carried.xi - c1.xi) / scales)
-    assert err < 0.02, err
+    plant, prior = _split_error(P, carried.xi, c1.xi)
+    assert plant < 0.02 and prior < 1e-3, (plant, prior)
     assert abs(carried.t - c1.t) < 1e-4
     P._memo.clear()
     plain = P(c0.xi)
-    plain_err = np.linalg.norm((plain - c1.xi) / scales)
-    assert plain_err > 0.3, plain_err
+    plain_plant, plain_prior = _split_error(P, plain, c1.xi)
+    assert plain_prior > 0.3, plain_prior
+    assert abs(P.last_crossing.t - (c1.t - c0.t)) > 5e-4
     shifted = _next(P, c0, s0, exact_state=(c0.q, c0.v), phase_shift=2.5e-3)
-    shifted_err = np.linalg.norm((shifted.xi - c1.xi) / scales)
-    assert shifted_err > 5 * err, (shifted_err, err)
-    print(f"carried {err:.3g}, plain {plain_err:.3g}, phase moved {shifted_err:.3g}")
+    shifted_plant, shifted_prior = _split_error(P, shifted.xi, c1.xi)
+    assert shifted_prior > 0.3 and abs(shifted.t - c1.t) > 5e-4
+    assert shifted_plant > 5 * plant, (shifted_plant, plant)
+    print(f"carried {plant:.3g} / {prior:.3g}, plain {plain_plant:.3g} / {plain_prior:.3g}, "
+          f"phase moved {shifted_plant:.3g} / {shifted_prior:.3g}")

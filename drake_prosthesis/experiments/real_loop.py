@@ -198,7 +198,8 @@ def restart_error(P: ReturnMap, strides: int, warmup_strides: int, log=print) ->
     crossings k the next crossing k+1 of the run against (a) ``ReturnMap``'s restart
     P(ξ_k) (every clock's first tick at the strike, everything fresh) and (b) the
     restart with the crossing's carried state. Scaled (``coords.scales``) max-norm and
-    2-norm of each difference, the stride time's difference, the tick phase φ_k."""
+    2-norm of each difference (and ``*_plant_norm``: of the plant's coordinates alone,
+    without a carried stance prior), the stride time's difference, the tick phase φ_k."""
     from drake_prosthesis.sim.simulation import gait_initial_state
 
     cpu0 = time.process_time()
@@ -223,6 +224,7 @@ def restart_error(P: ReturnMap, strides: int, warmup_strides: int, log=print) ->
             image = P(c0.xi)
             d = (image - c1.xi) / scales
             row.update(plain_max=float(np.abs(d).max()), plain_norm=float(np.linalg.norm(d)),
+                       plain_plant_norm=float(np.linalg.norm(P.coords.split(d)[0])),
                        plain_dt_ms=1e3 * (P.last_crossing.t - (c1.t - c0.t)))
         except WalkerFell as e:
             row["plain_fell"] = str(e)
@@ -231,6 +233,7 @@ def restart_error(P: ReturnMap, strides: int, warmup_strides: int, log=print) ->
             c = P.advance_strides(1)[0]
             d = (c.xi - c1.xi) / scales
             row.update(plain_exact_norm=float(np.linalg.norm(d)),
+                       plain_exact_plant_norm=float(np.linalg.norm(P.coords.split(d)[0])),
                        plain_exact_dt_ms=1e3 * (c.t - (c1.t - c0.t)))
         except WalkerFell as e:
             row["plain_exact_fell"] = str(e)
@@ -247,6 +250,7 @@ def restart_error(P: ReturnMap, strides: int, warmup_strides: int, log=print) ->
             d = (c.xi - c1.xi) / scales
             row.update({f"{name}_max": float(np.abs(d).max()),
                         f"{name}_norm": float(np.linalg.norm(d)),
+                        f"{name}_plant_norm": float(np.linalg.norm(P.coords.split(d)[0])),
                         f"{name}_dt_ms": 1e3 * (c.t - c1.t),
                         f"{name}_dt_mid_ms": 1e3 * (c.t_mid - c1.t_mid)})
         log(f"  stride {row['stride']}: phase {row['phase_ms']:.3f} ms; plain restart "
