@@ -170,3 +170,15 @@ def test_carried_restart_reproduces_the_real_loop_where_the_plain_restart_does_n
     assert shifted_plant > 5 * plant, (shifted_plant, plant)
     print(f"carried {plant:.3g} / {prior:.3g}, plain {plain_plant:.3g} / {plain_prior:.3g}, "
           f"phase moved {shifted_plant:.3g} / {shifted_prior:.3g}")
+
+
+def test_real_loop_options_refuse_bad_input():
+    """One-line UserErrors: no strides per start, a restart check of no strides."""
+    from drake_prosthesis.common.errors import UserError
+    from drake_prosthesis.experiments.real_loop import check_restart_args
+    from drake_prosthesis.experiments.stability import StabilityOptions
+
+    with pytest.raises(UserError, match="real-loop-strides"):
+        StabilityOptions(real_loop_strides=0).validate()
+    with pytest.raises(UserError, match="restart-check"):
+        check_restart_args(0, 2)
