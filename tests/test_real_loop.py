@@ -182,3 +182,38 @@ def test_real_loop_options_refuse_bad_input():
         StabilityOptions(real_loop_strides=0).validate()
     with pytest.raises(UserError, match="restart-check"):
         check_restart_args(0, 2)
+
+
+def test_carried_restart_is_the_run_to_integrator_accuracy_on_paper_sim():
+    """paper-sim -mo-ri (1 kHz prosthesis, a continuous human), the run's 3rd crossing:
+    the carried restart from the run's exact state reaches its next crossing within
+    1e-5 (scaled; the integrator's accuracy is 1e-5), the plain restart misses it by more
+    than 1e-3 (its first tick at the strike, the run's φ after it), and the carried
+    restart with the tick phase moved by half a tick by more than 1e-3."""
+    from drake_prosthesis.experiments.real_loop import carried_state
+    from drake_prosthesis.experiments.return_map import ReturnMap
+    from drake_prosthesis.sim.scenarios import load_scenario
+    from drake_prosthesis.sim.simulation import gait_initial_state
+
+    P = ReturnMap(load_scenario("paper-sim", controller="id-clf-qp-mo-ri"))
+    q, v, _ = gait_initial_state(P.plant, P.built.gait)
+    P.start_state(q, v, None)
+    P.advance_strides(2)   # the 2nd crossing's strike is on the 1 kHz grid (φ = 0)
+    c0 = P.advance_strides(1)[0]
+    s0 = carried_state(P, c0)
+    c1 = P.advance_strides(1)[0]
+    phase = s0.phase(P.config.prosthesis.period_s)
+    assert 1e-4 < phase < P.config.prosthesis.period_s - 1e-4, phase
+    scales = P.coords.scales()
+    carried = _next(P, c0, s0, exact_state=(c0.q, c0.v))
+    err = np.linalg.norm((carried.xi - c1.xi) / scales)
+    assert err < 1e-5, err
+    P.start_state(c0.q, c0.v, None)
+    plain = P.advance_strides(1)[0]
+    plain_err = np.linalg.norm((plain.xi - c1.xi) / scales)
+    assert plain_err > 1e-3, plain_err
+    shifted = _next(P, c0, s0, exact_state=(c0.q, c0.v), phase_shift=5e-4)
+    shifted_err = np.linalg.norm((shifted.xi - c1.xi) / scales)
+    assert shifted_err > 1e-3, shifted_err
+    print(f"paper-sim: phase {1e3 * phase:.3f} ms, carried {err:.3g}, plain {plain_err:.3g}, "
+          f"phase moved {shifted_err:.3g}")

@@ -76,7 +76,10 @@ class CarriedState:
 
     def phase(self, period_s: float) -> float:
         """The time from the strike to a clock's next tick (0: a tick at the strike)."""
-        return float((-self.t) % period_s) if period_s > 0 else 0.0
+        if not period_s > 0:
+            return 0.0
+        phase = float((-self.t) % period_s)
+        return 0.0 if phase > period_s - 1e-9 else phase   # on the grid to rounding
 
 
 def _qp(P: ReturnMap):
