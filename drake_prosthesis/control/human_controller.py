@@ -59,6 +59,12 @@ from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.common.linalg import solve
+from drake_prosthesis.control.speed_regulation import (
+    LEAN_JOINTS,
+    LEAN_SIZE,
+    SpeedRegulationConfig,
+    apply_lean,
+)
 from drake_prosthesis.gait.gait_file import Gait
 from drake_prosthesis.gait.outputs import OutputTerms, output_terms
 from drake_prosthesis.models.names import DOMAINS, INTERFACE_JOINTS
@@ -116,6 +122,9 @@ class HumanControlConfig:
     #: N m s/rad): the stance ankle is not a tracked output (see the module docstring).
     stance_ankle_kp: float = 400.0
     stance_ankle_kd: float = 10.0
+    #: Step-to-step walking-speed regulation by torso lean (``control/speed_regulation``;
+    #: issue 18, the compliant socket): ``kind: off`` (the default) is the paper's human.
+    speed_regulation: SpeedRegulationConfig = dc.field(default_factory=SpeedRegulationConfig)
 
     def validate(self, path: str) -> None:
         if self.socket not in HUMAN_SOCKET_MODELS:
@@ -137,12 +146,17 @@ class HumanControlConfig:
     def describe(self) -> str:
         """One line for a summary: how the human's law is timed."""
         if self.rate_hz == 0:
-            return "continuous"
+            text = "continuous"
+            if self.speed_regulation.active:
+                text += f", speed regulation: {self.speed_regulation.describe()}"
+            return text
         text = f"held at {self.rate_hz:g} Hz"
         if self.delay_s > 0:
             text += f", {self.delay_samples / self.rate_hz * 1e3:g} ms delay"
         if self.socket != "rigid":
             text += f", socket model: {self.socket}"
+        if self.speed_regulation.active:
+            text += f", speed regulation: {self.speed_regulation.describe()}"
         return text
 
 
@@ -187,6 +201,11 @@ class HumanController(LeafSystem):
             self.constraints = {d: [c for c in cs if not isinstance(c, InterfaceConstraint)]
                                 for d, cs in self.constraints.items()}
             self._q_f_v = model.coordinate_indices(InterfaceConstraint().joints)[1]
+        self._lean = config.speed_regulation.active
+        if self._lean:   # the speed regulator's torso lean on both hips' desired angles
+            self.lean_port = self.DeclareVectorInputPort("lean", LEAN_SIZE)
+            self._lean_rows = {i: [k for k, j in enumerate(g.outputs) if j in LEAN_JOINTS]
+                               for i, g in self.gaits.items()}
         # The felt-force model has no interface rows: no stance-pinned chain, the KKT path.
         self._pinned = (stance_pinned_per_domain(model, self.constraints)
                         if dynamics == "drake" else {})
@@ -215,11 +234,22 @@ class HumanController(LeafSystem):
         self.DeclareVectorOutputPort("y", n_out, lambda c, o: o.SetFromVector(law(c)[1]),
                                      prerequisites)
 
-    def torque(self, q: np.ndarray, v: np.ndarray, u_s: np.ndarray, domain: int,
-               F_f: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """u_r and the output errors y of the human's outputs (``F_f``: the felt socket
-        wrench, for the ``felt-force`` model)."""
+    def outputs(self, q: np.ndarray, v: np.ndarray, domain: int,
+                lean: np.ndarray | None = None) -> OutputTerms:
+        """The human's output terms, with the speed regulator's lean (``lean``: its port's
+        value) on the hips' desired angles when it is on."""
         out = output_terms(self.model, q, v, self.gaits[domain])
+        if self._lean and lean is not None:
+            out = apply_lean(self.model, q, v, self.gaits[domain], out, lean, domain,
+                             self.config.speed_regulation.blend, self._lean_rows[domain])
+        return out
+
+    def torque(self, q: np.ndarray, v: np.ndarray, u_s: np.ndarray, domain: int,
+               F_f: np.ndarray | None = None, lean: np.ndarray | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """u_r and the output errors y of the human's outputs (``F_f``: the felt socket
+        wrench, for the ``felt-force`` model; ``lean``: the speed regulator's port)."""
+        out = self.outputs(q, v, domain, lean)
         A_u, a = self.affine_response(q, v, domain)
         qdd_drift = A_u[:, self._s] @ u_s + a
         if self._felt:
@@ -267,11 +297,11 @@ class HumanController(LeafSystem):
         c = stack(self.model, self.constraints[domain], q, v)
         return solve_kkt(self.model.mass_matrix(q), c.J, tau, np.zeros(c.J.shape[0]))[0]
 
-    def torque_response(self, q: np.ndarray, v: np.ndarray, domain: int
-                        ) -> tuple[np.ndarray, np.ndarray]:
+    def torque_response(self, q: np.ndarray, v: np.ndarray, domain: int,
+                        lean: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(K, k) with u_r = K u_s + k: the law of ``torque`` as the affine function
         of the prosthesis torque it is (the same solve, for every u_s at once)."""
-        out = output_terms(self.model, q, v, self.gaits[domain])
+        out = self.outputs(q, v, domain, lean)
         A_u, a = self.affine_response(q, v, domain)
         if domain in self._ankle_pd:   # affine in u_s: the law at u_s = 0 and at each unit
             base = self._with_stance_ankle_pd(out, A_u, a, self.output_acceleration(out),
@@ -295,7 +325,8 @@ class HumanController(LeafSystem):
         nq = self.model.nq
         domain = int(round(self.domain_port.Eval(context)[0]))
         F_f = self.F_f_port.Eval(context) if self._felt else None
-        return self.torque(x[:nq], x[nq:], self.u_s_port.Eval(context), domain, F_f)
+        lean = self.lean_port.Eval(context) if self._lean else None
+        return self.torque(x[:nq], x[nq:], self.u_s_port.Eval(context), domain, F_f, lean)
 
     def _update(self, context, state) -> None:
         """The law on the sample seen ``delay_samples`` periods ago (this one without
@@ -305,7 +336,8 @@ class HumanController(LeafSystem):
         x = self.x_port.Eval(context)
         sample = (t, x[:nq].copy(), x[nq:].copy(), self.u_s_port.Eval(context).copy(),
                   int(round(self.domain_port.Eval(context)[0])),
-                  self.F_f_port.Eval(context).copy() if self._felt else None)
+                  self.F_f_port.Eval(context).copy() if self._felt else None,
+                  self.lean_port.Eval(context).copy() if self._lean else None)
         seen = collections.deque(context.get_abstract_state(int(self._seen)).get_value(),
                                  maxlen=self.config.delay_samples + 1)
         if seen and seen[-1][0] == t:

@@ -33,6 +33,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from drake_prosthesis.common.linalg import solve
 from drake_prosthesis.control.human_controller import HumanController
 from drake_prosthesis.control.res_clf import RESCLF
+from drake_prosthesis.control.speed_regulation import LEAN_SIZE, apply_lean
 from drake_prosthesis.gait.gait_file import Gait
 from drake_prosthesis.gait.outputs import output_terms
 from drake_prosthesis.models.names import DOMAINS, is_prosthesis
@@ -85,15 +86,23 @@ class InteractionForceOracle(LeafSystem):
         nq, nv = self.model.nq, self.model.nv
         self.x_port = self.DeclareVectorInputPort("x", nq + nv)
         self.domain_port = self.DeclareVectorInputPort("domain", 1)
+        self._lean = human.HasInputPort("lean")
+        if self._lean:   # the human's speed regulation: its outputs' lean
+            self.lean_port = self.DeclareVectorInputPort("lean", LEAN_SIZE)
         self.DeclareVectorOutputPort("F_f", 3, self._calc)
         self._r, self._s = model.actuator_split()
         self.DeclareVectorOutputPort("F_f_affine", AffineForce.size(len(self._s)),
                                      self._calc_affine)
 
-    def feedback_linearizing_torque(self, q, v, domain: int) -> tuple[np.ndarray, np.ndarray]:
-        """u of all actuators with ÿ = ν for every output; and F_f of eq. 3 under it."""
+    def feedback_linearizing_torque(self, q, v, domain: int, lean: np.ndarray | None = None
+                                    ) -> tuple[np.ndarray, np.ndarray]:
+        """u of all actuators with ÿ = ν for every output; and F_f of eq. 3 under it
+        (``lean``: the human's speed regulator's, on the hips' desired angles)."""
         g = self.gaits[domain]
         out = output_terms(self.model, q, v, g)
+        if lean is not None:
+            out = apply_lean(self.model, q, v, g, out, lean, domain,
+                             self.human.config.speed_regulation.blend)
         r = affine_in_torque(self.model, self.constraints[domain], q, v)
         human = [i for i, j in enumerate(g.outputs) if not is_prosthesis(j)]
         prosthesis = [i for i, j in enumerate(g.outputs) if is_prosthesis(j)]
@@ -105,11 +114,12 @@ class InteractionForceOracle(LeafSystem):
         lam = r.L @ u + r.l
         return u, lam[r.constraints.rows["F_f"]]
 
-    def force_response(self, q, v, domain: int) -> AffineForce:
+    def force_response(self, q, v, domain: int, lean: np.ndarray | None = None
+                       ) -> AffineForce:
         """F_f(u_s) = F0 + G u_s: eq. 3's multiplier under u = (u_r(u_s), u_s), u_r the
         human's law (``HumanController.torque_response``: u_r = K u_s + k)."""
         r = affine_in_torque(self.model, self.constraints[domain], q, v)
-        K, k = self.human.torque_response(q, v, domain)
+        K, k = self.human.torque_response(q, v, domain, lean)
         rows = r.constraints.rows["F_f"]
         L_r, L_s = r.L[rows][:, self._r], r.L[rows][:, self._s]
         return AffineForce(L_r @ k + r.l[rows], L_r @ K + L_s)
@@ -117,7 +127,8 @@ class InteractionForceOracle(LeafSystem):
     def _qv_domain(self, context):
         x = self.x_port.Eval(context)
         domain = int(round(self.domain_port.Eval(context)[0]))
-        return x[:self.model.nq], x[self.model.nq:], domain
+        lean = self.lean_port.Eval(context) if self._lean else None
+        return x[:self.model.nq], x[self.model.nq:], domain, lean
 
     def _calc_affine(self, context, output: BasicVector) -> None:
         output.SetFromVector(self.force_response(*self._qv_domain(context)).to_vector())

@@ -42,6 +42,7 @@ from drake_prosthesis.control.prosthesis_controller import (
     ProsthesisControlConfig,
     stance_clf,
 )
+from drake_prosthesis.control.speed_regulation import SpeedRegulator
 from drake_prosthesis.gait.gait_file import DEFAULT_GAIT_FILE, Gait, load_gait
 from drake_prosthesis.hardware.ideal_sensors import IdealSensors
 from drake_prosthesis.models.generation import generate_urdf, model_path
@@ -159,6 +160,12 @@ def add_human(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: Gait,
             raise UserError("human.socket: felt-force needs a compliant plant socket "
                             "(plant.socket.kind: compliant)")
         builder.Connect(plant.GetOutputPort("F_f"), human.GetInputPort("F_f"))
+    if human.HasInputPort("lean"):   # the human's speed regulation (issue 18)
+        regulator = builder.AddNamedSystem("speed_regulator", SpeedRegulator(
+            PlanarModel(plant.model.urdf), gait, config.human.speed_regulation))
+        for port in ("x", "domain"):
+            builder.Connect(plant.GetOutputPort(port), regulator.GetInputPort(port))
+        builder.Connect(regulator.GetOutputPort("lean"), human.GetInputPort("lean"))
     builder.Connect(human.GetOutputPort("u_r"), plant.GetInputPort("u_r"))
     return human
 
@@ -191,6 +198,9 @@ def add_oracle(builder: DiagramBuilder, plant: HumanProsthesisPlant, gait: Gait,
         stance_clf(prosthesis.config, n_outputs)))
     for port in ("x", "domain"):
         builder.Connect(plant.GetOutputPort(port), oracle.GetInputPort(port))
+    if oracle.HasInputPort("lean"):   # the human's speed regulation: the same lean
+        builder.Connect(builder.GetSubsystemByName("speed_regulator").GetOutputPort("lean"),
+                        oracle.GetInputPort("lean"))
     builder.Connect(oracle.GetOutputPort("F_f"), prosthesis.GetInputPort("F_f"))
     if prosthesis.HasInputPort("F_f_affine"):
         builder.Connect(oracle.GetOutputPort("F_f_affine"),
@@ -226,6 +236,10 @@ def add_taps_and_loggers(builder: DiagramBuilder, built: BuiltDiagram, config: S
         human = builder.GetSubsystemByName("human_controller")
         built.loggers["human_y"] = log(human.GetOutputPort("y"), "log_human_y",
                                        config.log_period_s)
+        if builder.HasSubsystemNamed("speed_regulator"):   # its state, per log sample
+            built.loggers["speed_regulator"] = log(
+                builder.GetSubsystemByName("speed_regulator").GetOutputPort("state"),
+                "log_speed_regulator", config.log_period_s)
         for key, (system, port) in TICK_LOGS.items():
             if (not builder.HasSubsystemNamed(system)
                     or not builder.GetSubsystemByName(system).HasOutputPort(port)):

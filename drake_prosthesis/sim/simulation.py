@@ -187,7 +187,8 @@ def collect_logs(built: BuiltDiagram, root) -> dict[str, np.ndarray]:
     logs = {}
     for name, logger in built.loggers.items():
         log = logger.FindLog(root)
-        plant_rate = name in LOGGED_PORTS or name in OPTIONAL_PLANT_PORTS or name == "human_y"
+        plant_rate = (name in LOGGED_PORTS or name in OPTIONAL_PLANT_PORTS
+                      or name in ("human_y", "speed_regulator"))
         time_key = "t" if plant_rate else "t_ticks"
         logs.setdefault(time_key, log.sample_times().copy())
         logs[name] = log.data().T.copy()
