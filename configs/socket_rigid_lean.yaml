@@ -1,4 +1,4 @@
-# Issue 18: the compliant socket (rigid, the paper's) with the human's step-to-step speed regulation
+# Issue 18: the rigid socket (the paper's) with the human's step-to-step speed regulation
 # by torso lean (control/speed_regulation.py; docs/compliant_socket.md, "Speed regulation").
 #   drake-prosthesis simulate --scenario paper-sim --controller id-clf-qp-ff --steps 20 \
 #       --config configs/socket_rigid_lean.yaml
