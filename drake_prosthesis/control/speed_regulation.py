@@ -68,10 +68,12 @@ class SpeedRegulationConfig:
     human."""
 
     kind: str = "off"
-    #: Proportional gain on the last step's speed error (rad of lean per m/s).
-    kp: float = 0.5
+    #: Proportional gain on the last step's speed error (rad of lean per m/s). The defaults
+    #: are the set that walked 20 steps in every run of docs/compliant_socket.md (k_p 0.5,
+    #: k_i 0.25 overshot on the rigid socket under PD).
+    kp: float = 0.3
     #: Integral gain (rad of lean per m/s of error, summed over steps).
-    ki: float = 0.25
+    ki: float = 0.1
     #: The lean's limit (rad).
     max_lean: float = 0.25
     #: Target mean hip speed (m/s); 0 = the gait's own, per domain (``gait_domain_speeds``).
