@@ -140,8 +140,8 @@ def smoothstep(s: float) -> tuple[float, float, float]:
 def lean_at(lean: np.ndarray, domain: int, tau: float, blend: float
             ) -> tuple[float, float, float]:
     """δ(τ), dδ/dτ, d²δ/dτ² from the ``lean`` port [from, to, domain of the step]: the
-    blend from ``from`` to ``to`` over τ ∈ [0, blend] in that step; ``from`` held while the
-    regulator has not yet seen this step's impact (its domain differs)."""
+    blend from ``from`` to ``to`` over τ ∈ [0, blend] in that step; the last ``to`` held
+    while the regulator has not yet seen this step's impact (its domain differs)."""
     start, end, tag = float(lean[0]), float(lean[1]), int(round(float(lean[2])))
     if tag != domain:
         return end, 0.0, 0.0
