@@ -74,6 +74,76 @@ def test_ground_moment_input_is_the_flat_foots_heel_and_toe_moment(full, problem
             assert x_cop == pytest.approx((xh * lam[1] + xt * lam[2]) / (lam[1] + lam[2]))
 
 
+def test_held_foot_dynamics_are_the_full_models_flat_foot_dynamics(full, problem):
+    """The collocation's dynamics (the stance foot held) and the ground moment that holds
+    it against an independent computation: the full model's KKT solve with the plant's
+    flat-foot constraint (eq. 1-2), for the same joint torques."""
+    from drake_prosthesis.gait_design.ankle_gait import _HeldDynamics
+    names = full.joint_names()
+    rng = np.random.default_rng(8)
+    for d in problem.domains:
+        m = d.model
+        dyn = _HeldDynamics(m)
+        side = d.spec.stance_sole.removesuffix("_sole")
+        for _ in range(3):
+            q, v = _flat_pinned_state(d, rng)
+            u = 40 * rng.normal(size=len(full.actuator_names()))
+            qf, vf = m.to_full(names, q, v)
+            foot = flat_foot_contact(full, side, full.point_position(qf, d.spec.stance_sole))
+            sol = solve_constrained(full, [InterfaceConstraint(), foot], qf, vf, u)
+            lam = sol.multiplier("lambda_g")
+            xs = full.point_position(qf, d.spec.stance_sole)[0]
+            xh, xt = (full.point_position(qf, p)[0] for p in (foot.heel, foot.toe))
+            moment = -(xh - xs) * lam[1] - (xt - xs) * lam[2]
+            f, _, _, tau, _, _ = dyn(np.concatenate([q, v]))(np.append(u, 0.0))
+            assert tau == pytest.approx(moment, abs=1e-7)
+            assert f[m.nq + dyn.pin] == 0.0
+            for j in ANKLE_OUTPUTS:
+                assert f[m.nq + m.plant.GetJointByName(j).velocity_start()] == pytest.approx(
+                    sol.vdot[full.v_index(j)], abs=1e-8)
+
+
+def test_held_foot_collocation_gradients_and_its_pin_rows(problem):
+    """HeldFootCollocation's and GroundMomentConstraint's Jacobians by finite differences;
+    and why they replace Drake's collocation: with the ground moment holding the foot at
+    both knots, Drake's explicit collocation still asks the pin to accelerate at the
+    midpoint (the mean of the knots' moments is not the midpoint's)."""
+    from drake_prosthesis.gait_design.ankle_gait import HeldFootCollocation, _HeldDynamics
+    x0 = problem.prog.GetInitialGuess(problem.prog.decision_variables())
+    rng = np.random.default_rng(9)
+    d = problem.domains[0]
+    m = d.model
+    pq, pv = m.q_index(PIN), m.nq + m.plant.GetJointByName(PIN).velocity_start()
+    nx, nu = 2 * m.nq, m.B.shape[1]
+    checked = 0
+    for b in problem.prog.GetAllConstraints():
+        c = b.evaluator()
+        desc = c.get_description()
+        if desc not in ("ps collocation constraint for segment 5 (foot held)",
+                        "ps_ground_moment_5"):
+            continue
+        z = x0[problem.prog.FindDecisionVariableIndices(b.variables())]
+        z = z + 0.01 * rng.normal(size=len(z))
+        for off in ((1, 1 + nx) if "held" in desc else (0,)):
+            z[off + pq] = z[off + pv] = 0.0
+        J = ExtractGradient(c.Eval(InitializeAutoDiff(z)))
+        Jn = np.array([(c.Eval(z + e) - c.Eval(z - e)) / 2e-6
+                       for e in 1e-6 * np.eye(len(z))]).T
+        assert np.abs(J - Jn).max() < 1e-6 * max(1.0, np.abs(J).max())
+        checked += 1
+        if "held" in desc:
+            dyn, i_m = _HeldDynamics(m), m.actuated.index(PIN)
+            for xo, uo in ((1, 1 + 2 * nx), (1 + nx, 1 + 2 * nx + nu)):
+                z[uo + i_m] = dyn(z[xo:xo + nx])(z[uo:uo + nu])[3]
+            drake = next(o for o in problem.unscaled_collocation
+                         if o.evaluator().get_description().endswith("segment 5"))
+            r = drake.evaluator().Eval(z)
+            assert abs(r[pv]) > 1.0            # Drake's: the pin accelerates mid-segment
+            held = HeldFootCollocation(m)
+            assert pv not in held.keep and pq not in held.keep
+    assert checked == 2
+
+
 def test_knot_constraint_gradient_matches_finite_differences(problem):
     x0 = problem.prog.GetInitialGuess(problem.prog.decision_variables())
     rng = np.random.default_rng(5)

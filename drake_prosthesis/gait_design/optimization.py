@@ -302,11 +302,15 @@ class KnotConstraint:
     """
 
     def __init__(self, d: _Domain, mu: float, weight: float, boundary: bool, with_zd: bool,
-                 cop: tuple[float, float, int] | None = None):
+                 cop: tuple[float, float, int] | None = None,
+                 output_rows: list[int] | None = None):
         """``cop`` (heel distance, toe distance, index of the ground-moment input): two
-        more rows after the ground force's for a flat foot's centre of pressure."""
+        more rows after the ground force's for a flat foot's centre of pressure.
+        ``output_rows``: which outputs get y (and ẏ) rows here (None: all)."""
         self.d, self.mu, self.weight = d, mu, weight
         self.cop = cop
+        self.output_rows = (list(range(len(d.outputs))) if output_rows is None
+                            else list(output_rows))
         self.boundary, self.with_zd = boundary, with_zd
         self.frames = (SOCKET_FRAME, d.spec.swing_sole)
 
@@ -375,14 +379,16 @@ class KnotConstraint:
         dtaud[-1] = -theta_dot / span**2
         b, b1, b2 = bernstein_derivatives(alpha.shape[1] - 1, tau)
         B, B1, B2 = alpha @ b, alpha @ b1, alpha @ b2
-        for i, qi in enumerate(d.out_q):
+        for i in self.output_rows:
+            qi = d.out_q[i]
             row = -B1[i] * dtau
             row[qi] += 1.0
             row[ia.start + i * len(b):ia.start + (i + 1) * len(b)] -= b
             rows.append(z[qi] - B[i])
             jac.append(row)
         if self.boundary:
-            for i, qi in enumerate(d.out_q):
+            for i in self.output_rows:
+                qi = d.out_q[i]
                 row = -B2[i] * tau_dot * dtau - B1[i] * dtaud
                 row[nq + qi] += 1.0
                 row[ia.start + i * len(b):ia.start + (i + 1) * len(b)] -= b1 * tau_dot
@@ -413,6 +419,15 @@ class GaitProblem:
     config: str = "sim"
     outputs: tuple[str, ...] = OUTPUTS
     impulse_size: int = 2
+    #: The data-based initial guess's torques by inverse dynamics with gravity. False
+    #: (the default problem's, kept so that ``models/gait/default.yaml`` is reproduced):
+    #: ``CalcInverseDynamics`` with zero ``MultibodyForces`` leaves gravity out, so the
+    #: guess's torques are M v̇ + C v only.
+    initial_guess_gravity: bool = False
+
+    def _output_weights(self) -> np.ndarray:
+        """Weights of the outputs' squared distance from the data in the cost (all 1)."""
+        return np.ones(len(self.outputs))
 
     def _pinned_model(self, spec: DomainSpec) -> PinnedModel:
         return PinnedModel(self.params, spec.stance_sole, spec.swing_sole)
@@ -466,14 +481,15 @@ class GaitProblem:
             s = k / (d.n - 1)
             if k == 0:
                 z_bounds = ([-np.inf], [np.inf])
-                zd_bounds = ([0.0], [np.inf])        # the trailing foot lifts off
+                zd_bounds = self._lift_off_bounds()  # the trailing foot lifts off
             elif k == d.n - 1:
                 z_bounds = ([0.0], [0.0])            # the guard: swing foot on the ground
                 zd_bounds = ([-np.inf], [-o.strike_speed_mps])
             else:
                 z_bounds = ([4.0 * o.swing_clearance_m * s * (1 - s)], [np.inf])
                 zd_bounds = None
-            ny = len(self.outputs) * (2 if boundary else 1)
+            output_rows = self._knot_output_rows(d, boundary)
+            ny = len(output_rows) * (2 if boundary else 1)
             cop = self._centre_of_pressure(d)
             nc = 0 if cop is None else 2
             lb = ([o.min_normal_force_fraction, 0.0, 0.0] + [0.0] * nc + [0.0] * ny
@@ -483,7 +499,8 @@ class GaitProblem:
             lb, ub = lb + z_bounds[0], ub + z_bounds[1]
             if zd_bounds is not None:
                 lb, ub = lb + zd_bounds[0], ub + zd_bounds[1]
-            knot = KnotConstraint(d, mu, weight, boundary, zd_bounds is not None, cop)
+            knot = KnotConstraint(d, mu, weight, boundary, zd_bounds is not None, cop,
+                                  output_rows)
             prog.AddConstraint(knot, lb, ub,
                                np.concatenate([d.x(k), d.u(k), d.alpha.ravel(), d.theta]),
                                description=f"{d.spec.name}_knot_{k}")
@@ -512,6 +529,14 @@ class GaitProblem:
                            np.concatenate([d.q(d.n - 1), d.h()]),
                            description=f"{d.spec.name}_step")
 
+    def _knot_output_rows(self, d: _Domain, boundary: bool) -> list[int]:
+        """The outputs held on their curves (y = 0, and ẏ = 0 at the ends) at a knot: all."""
+        return list(range(len(self.outputs)))
+
+    def _lift_off_bounds(self) -> tuple[list[float], list[float]]:
+        """Bounds on the trailing sole's ż right after the impact (it lifts off)."""
+        return [0.0], [np.inf]
+
     def _centre_of_pressure(self, d: _Domain) -> tuple[float, float, int] | None:
         """The flat foot's (heel, toe, ground-moment input) for ``KnotConstraint``; None:
         a point foot."""
@@ -524,7 +549,8 @@ class GaitProblem:
         w = 1.0 / d.n
         no, nu = len(self.outputs), d.model.B.shape[1]
         for k in range(d.n):
-            self.prog.AddQuadraticErrorCost(w * np.eye(no), data[k], d.q(k)[d.out_q])
+            self.prog.AddQuadraticErrorCost(w * np.diag(self._output_weights()), data[k],
+                                            d.q(k)[d.out_q])
             self.prog.AddQuadraticErrorCost(o.effort_weight * w * np.eye(nu),
                                             np.zeros(nu), d.u(k))
         if o.bezier_smoothness_weight > 0.0:
@@ -629,6 +655,8 @@ class GaitProblem:
             for k in range(d.n):
                 m.plant.SetPositions(m.context, q[k])
                 m.plant.SetVelocities(m.context, v[k])
+                if self.initial_guess_gravity:
+                    m.plant.CalcForceElementsContribution(m.context, forces)
                 tau = m.plant.CalcInverseDynamics(m.context, a[k], forces)
                 uk = np.linalg.lstsq(m.B, tau, rcond=None)[0]
                 u.append(np.clip(uk, -m.effort_limits, m.effort_limits))

@@ -16,6 +16,7 @@ from drake_prosthesis.plant.contact_plant import describe_plant
 from drake_prosthesis.plant.hybrid_plant import DOMAINS, PS, HumanProsthesisPlant
 from drake_prosthesis.plant.impact_map import impact_map
 from drake_prosthesis.prosthesis.protocol import ControllerFactory
+from drake_prosthesis.sim.ankle_metrics import ankle_tracking_metrics
 from drake_prosthesis.sim.diagram import (
     LOGGED_PORTS,
     OPTIONAL_PLANT_PORTS,
@@ -123,6 +124,10 @@ def simulate(config: ScenarioConfig, *, html: bool = False, progress: bool = Fal
             config.prosthesis.period_s, built.gait.domain("ps").human_part().outputs,
             config.prosthesis.estimator_n))
         summary["swing"] = swing_summary(config.prosthesis)
+        if config.prosthesis.ankle == "pd":   # the knee-ankle hardware (issue 18)
+            summary.update(ankle_tracking_metrics(
+                logs, config.prosthesis.ankle_pd, built.gait,
+                plant.model.q_index("prosthesis_ankle"), config.prosthesis.period_s))
     return SimulationResult(summary, logs, html_text)
 
 
