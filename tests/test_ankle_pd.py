@@ -93,3 +93,41 @@ def test_bad_schedules_are_one_line_user_errors(tmp_path):
     path.write_text("kp_nm_per_rad: -1\n")
     with pytest.raises(UserError, match="kp_nm_per_rad"):
         load_typed(AnklePDConfig, filename=path)
+
+
+def test_ankle_tracking_metrics_are_the_rms_against_the_set_points_the_controller_used():
+    """sim.ankle_metrics on synthetic logs: the ankle angle a known offset from the set
+    point of the (domain, τ) the controller logged, read at the tick's measurement time
+    (a row at t holds the tick at t − T); a missed tick is left out; a gait without an
+    ankle output has no 'vs gait' number."""
+    import math
+
+    from drake_prosthesis.control.prosthesis_controller import diagnostics_fields
+    from drake_prosthesis.gait.gait_file import load_gait
+    from drake_prosthesis.models.names import PNS, PS
+    from drake_prosthesis.sim.ankle_metrics import ankle_tracking_metrics
+    pd = AnklePDConfig(ps=AnkleSetPoints([0.0, 1.0], [0.0, 20.0]),
+                       pns=AnkleSetPoints([0.0, 1.0], [-10.0, 10.0]))
+    T = 0.002
+    t_ticks = np.arange(1, 201) * T
+    fields = diagnostics_fields()
+    diag = np.zeros((len(t_ticks), len(fields)))
+    dom = np.where(t_ticks < 0.2, PS, PNS)
+    tau = np.where(t_ticks < 0.2, t_ticks / 0.2, (t_ticks - 0.2) / 0.2)
+    diag[:, fields.index("domain")] = dom
+    diag[:, fields.index("tau")] = tau
+    diag[5, fields.index("missed_tick")] = 1.0          # left out
+    offset = {PS: 2.0, PNS: -3.0}                        # deg from the set point
+    t = np.linspace(0.0, 0.4, 4001)
+    x = np.zeros((len(t), 1))
+    sp = np.array([pd.schedule(d).set_point(s) for d, s in zip(dom, tau, strict=True)])
+    measured_at = t_ticks - T
+    angle = sp + np.radians([offset[d] for d in dom])
+    x[:, 0] = np.interp(t, measured_at, angle)
+    diag[5, fields.index("tau")] = 0.9                   # a missed tick's junk is ignored
+    logs = {"diagnostics": diag, "t_ticks": t_ticks, "t": t, "x": x}
+    m = ankle_tracking_metrics(logs, pd, load_gait(), 0, T)
+    assert m["prosthesis_ankle_rms_vs_set_point_deg"]["stance"] == pytest.approx(2.0, abs=1e-3)
+    assert m["prosthesis_ankle_rms_vs_set_point_deg"]["swing"] == pytest.approx(3.0, abs=1e-3)
+    assert m["prosthesis_ankle_rms_vs_gait_deg"] == {"stance": None, "swing": None}
+    assert not math.isnan(m["prosthesis_ankle_rms_vs_set_point_deg"]["stance"])
