@@ -526,8 +526,22 @@ class AnkleGaitProblem(GaitProblem):
                 a.append((velocity(t + dt) - velocity(t - dt)) / (2 * dt))
         a = np.array(a)
         qf = np.array([flat(state(t)[0], t) for t in np.linspace(0.0, T, 12 * (n - 1) + 1)])
+        self._guess_knots(d, q, v, a, T)
+        th = np.array([stance_angle(m, qi, np.zeros(m.nq))[0] for qi in qf])
+        tau = (th - th[0]) / (th[-1] - th[0])
+        self.prog.SetInitialGuess(d.alpha, fit_bezier(tau, qf[:, d.out_q],
+                                                      self.options.bezier_degree))
+        self.prog.SetInitialGuess(d.theta, [th[0], th[-1]])
+        self.prog.SetInitialGuess(d.impulse, list(ds.impulse) + [0.0])
+
+    def _guess_knots(self, d: _Domain, q: np.ndarray, v: np.ndarray, a: np.ndarray,
+                     T: float) -> None:
+        """The knots' states (q, v), their torques by inverse dynamics along (q, v, a),
+        gravity included (least squares through B, clipped to the limits), and equal
+        time steps over the duration T."""
+        m = d.model
         forces = MultibodyForces(m.plant)
-        for k in range(n):
+        for k in range(d.n):
             m.plant.SetPositions(m.context, q[k])
             m.plant.SetVelocities(m.context, v[k])
             m.plant.CalcForceElementsContribution(m.context, forces)   # gravity
@@ -535,14 +549,8 @@ class AnkleGaitProblem(GaitProblem):
             u = np.linalg.lstsq(m.B, tau_id, rcond=None)[0]
             self.prog.SetInitialGuess(d.x(k), np.concatenate([q[k], v[k]]))
             self.prog.SetInitialGuess(d.u(k), np.clip(u, -m.effort_limits, m.effort_limits))
-        for k in range(n - 1):
-            self.prog.SetInitialGuess(d.dircol.time_step(k)[0], T / (n - 1))
-        th = np.array([stance_angle(m, qi, np.zeros(m.nq))[0] for qi in qf])
-        tau = (th - th[0]) / (th[-1] - th[0])
-        self.prog.SetInitialGuess(d.alpha, fit_bezier(tau, qf[:, d.out_q],
-                                                      self.options.bezier_degree))
-        self.prog.SetInitialGuess(d.theta, [th[0], th[-1]])
-        self.prog.SetInitialGuess(d.impulse, list(ds.impulse) + [0.0])
+        for k in range(d.n - 1):
+            self.prog.SetInitialGuess(d.dircol.time_step(k)[0], T / (d.n - 1))
 
     def _flat_feet(self, q_full: np.ndarray) -> np.ndarray:
         """q_full with both ankles turned so that both feet are level."""
@@ -585,17 +593,7 @@ class AnkleGaitProblem(GaitProblem):
         vf = np.gradient(qf, fine * T, axis=0, edge_order=2)
         af = np.gradient(vf, fine * T, axis=0, edge_order=2)
         q, v, a = qf[::12], vf[::12], af[::12]
-        forces = MultibodyForces(m.plant)
-        for k in range(n):
-            m.plant.SetPositions(m.context, q[k])
-            m.plant.SetVelocities(m.context, v[k])
-            m.plant.CalcForceElementsContribution(m.context, forces)   # gravity
-            tau_id = m.plant.CalcInverseDynamics(m.context, a[k], forces)
-            u = np.linalg.lstsq(m.B, tau_id, rcond=None)[0]
-            self.prog.SetInitialGuess(d.x(k), np.concatenate([q[k], v[k]]))
-            self.prog.SetInitialGuess(d.u(k), np.clip(u, -m.effort_limits, m.effort_limits))
-        for k in range(n - 1):
-            self.prog.SetInitialGuess(d.dircol.time_step(k)[0], T / (n - 1))
+        self._guess_knots(d, q, v, a, T)
         self.prog.SetInitialGuess(d.alpha, fit_bezier(s, q[:, d.out_q],
                                                       self.options.bezier_degree))
         self.prog.SetInitialGuess(d.theta, [stance_angle(m, q[0], v[0])[0],
