@@ -197,16 +197,22 @@ def run(args) -> int:
     except WalkerFell as e:  # no orbit to certify: the run or a stride of the map fell
         print(f"no certificate for {name}: {e}", file=sys.stderr)
         return 1
+    _write_result(args, config, options, name, cert.as_dict())
+    print(f"wrote {args.out / name}.json, .png")
+    return 0
+
+
+def _write_result(args, config, options, name: str, cert: dict) -> None:
+    """``DIR/<case>.json`` (the case, its subject, options and command, the certificate)
+    and ``<case>.png``; prints the table row."""
     result = {"case": name, "scenario": config.name, "controller": config.controller,
               "subject": ([args.subject_height, args.subject_mass]
                           if args.subject_height is not None else None),
               "options": vars(options), "command": " ".join(["drake-prosthesis", *sys.argv[1:]]),
-              **cert.as_dict()}
+              **cert}
     write_json(args.out / f"{name}.json", result)
     plot_eigenvalues([result], args.out / f"{name}.png")
     print(format_table([result]), end="")
-    print(f"wrote {args.out / name}.json, .png")
-    return 0
 
 
 def _run_restart_check(args, config, name) -> int:
@@ -241,14 +247,7 @@ def _run_real_loop(args, config, options, name, start_from) -> int:
     except WalkerFell as e:
         print(f"no certificate for {name}: {e}", file=sys.stderr)
         return 1
-    result = {"case": name, "scenario": config.name, "controller": config.controller,
-              "subject": ([args.subject_height, args.subject_mass]
-                          if args.subject_height is not None else None),
-              "options": vars(options), "command": " ".join(["drake-prosthesis", *sys.argv[1:]]),
-              **cert}
-    write_json(args.out / f"{name}.json", result)
-    plot_eigenvalues([result], args.out / f"{name}.png")
-    print(format_table([result]), end="")
+    _write_result(args, config, options, name, cert)
     lo, mid, hi = cert["real_loop"]["bootstrap_5_50_95"]
     print(f"|lambda_max| {cert['lambda_max']:.3f}, bootstrap 5/50/95 % {lo:.3f} / {mid:.3f} / "
           f"{hi:.3f}: {'certified' if hi < 1 else 'not certified'} (95 % bound "
