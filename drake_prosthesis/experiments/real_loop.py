@@ -61,6 +61,7 @@ from pydrake.systems.analysis import InitializeParams, ResetIntegratorFromFlags
 
 from drake_prosthesis.common.errors import UserError
 from drake_prosthesis.experiments.return_map import Crossing, ReturnMap, WalkerFell
+from drake_prosthesis.experiments.stability import affine_fit
 from drake_prosthesis.models.names import PS
 
 
@@ -280,13 +281,7 @@ def fit_affine(X: np.ndarray, Y: np.ndarray, groups: np.ndarray, scales: np.ndar
     if len(X) < n + 2:
         raise WalkerFell(f"the real-loop regression has {len(X)} pairs, fewer than the "
                          f"{n + 2} it needs")
-    A = np.hstack([np.ones((len(X), 1)), X])
-    B, *_ = np.linalg.lstsq(A, Y, rcond=None)
-    R = Y - A @ B
-    dof = max(len(X) - (n + 1), 1)
-    sigma = np.sqrt((R**2).sum(axis=0) / dof)
-    cov = np.linalg.pinv(A.T @ A)
-    se = np.outer(np.sqrt(np.diag(cov))[1:], sigma).T
+    A, B, R, sigma, se = affine_fit(X, Y)
     Js = B[1:].T
     J = np.diag(scales) @ Js @ np.diag(1 / scales)
     lam = np.linalg.eigvals(Js)

@@ -185,6 +185,18 @@ def jacobian(P, xi: np.ndarray, step: float, image: np.ndarray | None = None,
     return J
 
 
+def affine_fit(X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Ordinary least squares Y ≈ a + X Jᵀ (rows: samples): (A, B, R, σ, se) with A =
+    [1, X], B = [a; Jᵀ], R the residuals, σ the residual's standard deviation per output
+    and se[i, j] the standard error of J[i, j]."""
+    n = X.shape[1]
+    A = np.hstack([np.ones((len(X), 1)), X])
+    B, *_ = np.linalg.lstsq(A, Y, rcond=None)
+    R = Y - A @ B
+    sigma = np.sqrt((R**2).sum(axis=0) / max(len(X) - (n + 1), 1))
+    se = np.outer(np.sqrt(np.diag(np.linalg.pinv(A.T @ A)))[1:], sigma).T
+    return A, B, R, sigma, se
+
 def regression_jacobian(P, xi: np.ndarray, radius: float, samples: int = 0, seed: int = 0,
                         image: np.ndarray | None = None, noise: list | None = None,
                         info: dict | None = None) -> np.ndarray:
@@ -236,13 +248,7 @@ def regression_jacobian(P, xi: np.ndarray, radius: float, samples: int = 0, seed
     if len(X) < n + 2:
         raise WalkerFell(f"the regression Jacobian has {len(X)} samples that walked "
                          f"({dropped} fell), fewer than the {n + 2} it needs")
-    A = np.hstack([np.ones((len(X), 1)), X])
-    B, *_ = np.linalg.lstsq(A, Y, rcond=None)
-    R = Y - A @ B
-    dof = len(X) - (n + 1)
-    sigma = np.sqrt((R**2).sum(axis=0) / dof)
-    cov = np.linalg.inv(A.T @ A)
-    se = np.outer(np.sqrt(np.diag(cov))[1:], sigma).T  # se[i, j] of Js[i, j]
+    A, B, R, sigma, se = affine_fit(X, Y)
     Js = B[1:].T
     J = np.diag(scales) @ Js @ np.diag(1 / scales)
     rms = float(np.sqrt((R**2).sum(axis=1).mean()))
