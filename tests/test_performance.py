@@ -306,3 +306,34 @@ def test_force_truth_tap_only_where_a_metric_reads_it(stance, systems, mid_tick,
     expected = ({"force_truth.joint_space_force"} if systems else set()) | (
         {"force_truth.tick_mid_force"} if mid_tick else set())
     assert logged == expected
+
+
+def test_ctrl_c_during_an_osqp_workspace_solve_reaches_python():
+    """OSQP catches SIGINT inside its solve ("Solver interrupted") and returns; the
+    workspace hands it back as KeyboardInterrupt, so Ctrl-C stops a run wherever it
+    lands (the simulation stops cleanly on KeyboardInterrupt). A problem whose solves
+    are most of the loop's time: the signal lands inside one."""
+    import os
+    import signal
+    import threading
+    import time
+
+    from pydrake.solvers import MathematicalProgram
+
+    from drake_prosthesis.control.osqp_workspace import OsqpWorkspace
+
+    n, rng = 300, np.random.default_rng(0)
+    M = rng.standard_normal((n, n))
+    prog = MathematicalProgram()
+    x = prog.NewContinuousVariables(n)
+    prog.AddQuadraticCost(M @ M.T + n * np.eye(n), rng.standard_normal(n), x, is_convex=True)
+    prog.AddLinearConstraint(rng.standard_normal((n, n)), -np.ones(n), np.ones(n), x)
+    ws = OsqpWorkspace(prog, {"eps_abs": 1e-12, "eps_rel": 1e-12, "max_iter": 4000,
+                              "verbose": False})
+    timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT))
+    timer.start()
+    t0 = time.monotonic()
+    with pytest.raises(KeyboardInterrupt):
+        while time.monotonic() - t0 < 3.0:
+            ws.solve(warm=False)
+    timer.join()

@@ -30,6 +30,9 @@ from pydrake.solvers import MathematicalProgram
 #: OSQP's infinity: larger bounds are "none" (``osqp.constant("OSQP_INFTY")``).
 OSQP_INFTY = float(osqp.constant("OSQP_INFTY"))
 SOLVED = int(osqp.constant("OSQP_SOLVED"))
+#: OSQP's "interrupted" status: its solve catches SIGINT (Ctrl-C) itself, returns with
+#: this status and Python never sees the signal.
+INTERRUPTED = int(osqp.constant("OSQP_SIGINT"))
 
 
 class Solution(NamedTuple):
@@ -191,6 +194,8 @@ class OsqpWorkspace:
         self._osqp.solve()
         info = self._osqp.info
         status = int(info.status_val)
+        if status == INTERRUPTED:   # the user's Ctrl-C, taken by OSQP: hand it back
+            raise KeyboardInterrupt("Ctrl-C during an OSQP solve")
         x = np.array(self._osqp.solution.x)
         self._cold = status != SOLVED     # OSQP reports "solved" only for a finite x
         return Solution(status, x, float(info.run_time), time.perf_counter() - t0)
