@@ -147,14 +147,12 @@ class HumanControlConfig:
         """One line for a summary: how the human's law is timed."""
         if self.rate_hz == 0:
             text = "continuous"
-            if self.speed_regulation.active:
-                text += f", speed regulation: {self.speed_regulation.describe()}"
-            return text
-        text = f"held at {self.rate_hz:g} Hz"
-        if self.delay_s > 0:
-            text += f", {self.delay_samples / self.rate_hz * 1e3:g} ms delay"
-        if self.socket != "rigid":
-            text += f", socket model: {self.socket}"
+        else:
+            text = f"held at {self.rate_hz:g} Hz"
+            if self.delay_s > 0:
+                text += f", {self.delay_samples / self.rate_hz * 1e3:g} ms delay"
+            if self.socket != "rigid":
+                text += f", socket model: {self.socket}"
         if self.speed_regulation.active:
             text += f", speed regulation: {self.speed_regulation.describe()}"
         return text

@@ -216,10 +216,9 @@ class SpeedRegulator(LeafSystem):
             [domain, context.get_time(), x[self._x_index], 0.0, 0.0, 0.0])
 
     def _update(self, context, state) -> None:
-        s = context.get_discrete_state(self._state).get_value().copy()
+        s = context.get_discrete_state(self._state).get_value()
         domain = int(round(self.domain_port.Eval(context)[0]))
-        if domain == int(round(s[0])):
-            state.get_mutable_vector(self._state).SetFromVector(s)
+        if domain == int(round(s[0])):   # no impact: ``state`` already holds the current one
             return
         t, x_hip = context.get_time(), self.x_port.Eval(context)[self._x_index]
         ended = int(round(s[0]))
